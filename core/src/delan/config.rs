@@ -152,7 +152,12 @@ pub struct InitConfig {
     pub scheme: InitScheme,
     /// Gain on the trunk weights' standard deviation.
     pub gain: f64,
-    /// Gain on the head weights' standard deviation.
+    /// Gain on the head weights' standard deviation. The default, 0.1, starts the network near
+    /// `H ≈ S (c I) S`, `V ≈ const`: a smooth, well-conditioned guess in the normalised units. With
+    /// the Glorot gain 1 the initial `H(q)` and `V(q)` vary wildly with `q`; measured on 120 s of
+    /// Cartpole data (tuning seeds 101–104), 4000 steps then left the held-out pendulum forward nMSE
+    /// at 0.04–0.29 and no swing-up succeeded, while 0.1 (and 0.01) reached a model the quality gate
+    /// accepts in 500–1500 steps on both systems and plants (`BENCHMARKS.md`, "Learning loop").
     pub head_gain: f64,
     /// Initial value of the trunk biases.
     pub bias: f64,
@@ -160,7 +165,7 @@ pub struct InitConfig {
 
 impl Default for InitConfig {
     fn default() -> Self {
-        Self { scheme: InitScheme::XavierNormal, gain: 1.0, head_gain: 1.0, bias: 0.0 }
+        Self { scheme: InitScheme::XavierNormal, gain: 1.0, head_gain: 0.1, bias: 0.0 }
     }
 }
 
@@ -191,6 +196,43 @@ impl Default for OptimizerConfig {
             beta2: 0.999,
             epsilon: 1e-8,
             amsgrad: false,
+        }
+    }
+}
+
+/// Divergence detection and automatic recovery during training.
+///
+/// The trainer keeps a snapshot of the parameters and Adam's moments every `snapshot_every` steps
+/// while training is healthy. A step whose loss is not finite, or more than `blowup_factor` times the
+/// best smoothed loss so far, or `max_skipped_in_row` non-finite gradients in a row, is a divergence:
+/// the trainer restores the snapshot and multiplies the learning rate by `backoff`, at most
+/// `max_recoveries` times (then it reports the run as diverged and stops updating).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecoveryConfig {
+    /// Detect and recover (off: the plain optimiser, a non-finite gradient only skips its update).
+    pub enabled: bool,
+    /// Steps between snapshots of a healthy run.
+    pub snapshot_every: u64,
+    /// A step loss above this many times the best smoothed loss is a divergence.
+    pub blowup_factor: f64,
+    /// This many non-finite gradients in a row are a divergence.
+    pub max_skipped_in_row: u32,
+    /// Learning-rate factor after each recovery.
+    pub backoff: f64,
+    /// Recoveries before the run is given up as diverged.
+    pub max_recoveries: u32,
+}
+
+impl Default for RecoveryConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            snapshot_every: 100,
+            blowup_factor: 20.0,
+            max_skipped_in_row: 3,
+            backoff: 0.3,
+            max_recoveries: 8,
         }
     }
 }
@@ -230,6 +272,8 @@ pub struct TrainConfig {
     pub optimizer: OptimizerConfig,
     /// Train/test split.
     pub split: SplitConfig,
+    /// Divergence detection and recovery.
+    pub recovery: RecoveryConfig,
     /// Samples per step (consecutive pairs: must be even).
     pub batch_size: usize,
     /// Planned number of steps (the learning-rate schedule's length; the stepwise API may run more).
@@ -248,6 +292,7 @@ impl Default for TrainConfig {
             init: InitConfig::default(),
             optimizer: OptimizerConfig::default(),
             split: SplitConfig::default(),
+            recovery: RecoveryConfig::default(),
             batch_size: 512,
             steps: 10_000,
             seed: 0,

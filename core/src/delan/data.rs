@@ -73,7 +73,20 @@ impl<const N: usize> Normalisation<N> {
     }
 
     /// The normalisation of a set of samples (see the module docs); `None` if there are fewer than two.
+    /// Passive joints (no motor force in the data) borrow the largest RMS torque.
     pub fn from_samples(samples: &[Sample<N>]) -> Option<Self> {
+        Self::from_samples_with_energy(samples, None)
+    }
+
+    /// Like [`from_samples`](Self::from_samples), but with a known energy scale `energy_j` (the
+    /// energy clamp's `E*`, the swing's potential range `2 m g l`): the passive joints' force scale
+    /// is then `E*/2` (the peak gravitational torque `m g l` of a pendulum) and the potential scale
+    /// `s_V = E*/2`. Borrowing the motor's RMS force instead over-scales the pendulum's mass and
+    /// potential by the ratio of the two — about 6× on the Cartpole, whose cart force is large
+    /// against the pendulum's torque — which the network must first unlearn, and under-weights the
+    /// pendulum's equation in the inverse loss by its square (measured: `BENCHMARKS.md`, "Learning
+    /// loop").
+    pub fn from_samples_with_energy(samples: &[Sample<N>], energy_j: Option<f64>) -> Option<Self> {
         if samples.len() < 2 {
             return None;
         }
@@ -97,11 +110,18 @@ impl<const N: usize> Normalisation<N> {
         }
         let tau_max = tau.iter().cloned().fold(0.0, f64::max);
         let tau_max = floor(tau_max, 1.0);
+        let passive_scale = match energy_j {
+            Some(e) if e.is_finite() && e > 0.0 => 0.5 * e,
+            _ => tau_max,
+        };
+        let mut any_passive = false;
         for t in tau.iter_mut() {
             if !(*t > 1e-6 * tau_max) {
-                *t = tau_max;
+                *t = passive_scale;
+                any_passive = true;
             }
         }
+        let potential_scale = if any_passive { passive_scale } else { tau_max };
         let power = floor(rms(&|s| crate::linalg::dot(&s.dq, &s.tau)), (0..N).map(|j| tau[j] * dq[j]).sum());
         let mut dts: Vec<f64> = samples.windows(2).map(|w| w[1].t - w[0].t).filter(|d| *d > 0.0).collect();
         dts.sort_by(|a, b| a.partial_cmp(b).unwrap_or(core::cmp::Ordering::Equal));
@@ -110,7 +130,7 @@ impl<const N: usize> Normalisation<N> {
             input_offset: q_mean,
             input_scale: q_std,
             mass_scale: core::array::from_fn(|j| crate::math::sqrt(tau[j] / ddq[j])),
-            potential_scale: tau_max,
+            potential_scale,
             torque_scale: tau,
             velocity_scale: dq,
             acceleration_scale: ddq,

@@ -90,6 +90,12 @@ pub struct Progress {
     pub last: LossTerms,
     /// Steps whose gradient was not finite and whose update was skipped (in total).
     pub skipped: u64,
+    /// Divergences recovered from so far (snapshot restored, learning rate backed off).
+    #[serde(default)]
+    pub recoveries: u32,
+    /// The run diverged more often than `recovery.max_recoveries` and no longer updates.
+    #[serde(default)]
+    pub diverged: bool,
 }
 
 /// The whole state of a training run, as serde data (see [`Trainer::checkpoint`]).
@@ -134,7 +140,57 @@ pub struct Checkpoint<R: Real, const N: usize> {
     pub train_fingerprint: u64,
     /// Fingerprint of the test samples.
     pub test_fingerprint: u64,
+    /// Factor on the learning rate from recoveries (1 without).
+    #[serde(default = "one")]
+    pub learning_rate_factor: f64,
+    /// Recoveries so far.
+    #[serde(default)]
+    pub recoveries: u32,
 }
+
+fn one() -> f64 {
+    1.0
+}
+
+/// The divergence guard's state (not in checkpoints except the factor and count: after a resume the
+/// first snapshot is taken afresh).
+#[derive(Clone, Debug)]
+struct Guard<R: Real> {
+    /// Smoothed step loss.
+    ema: f64,
+    /// Smallest smoothed loss seen.
+    best_ema: f64,
+    /// Steps observed (for the smoothing's warm-up).
+    seen: u64,
+    /// Non-finite gradients in a row.
+    skipped_in_row: u32,
+    /// Parameters and moments of the last healthy snapshot, and the smoothed loss then.
+    snapshot: Option<(Vec<R>, AdamState<R>, f64)>,
+    /// Learning-rate factor.
+    factor: f64,
+    /// Recoveries so far.
+    recoveries: u32,
+    /// Gave up.
+    diverged: bool,
+}
+
+impl<R: Real> Guard<R> {
+    fn new(factor: f64, recoveries: u32) -> Self {
+        Self {
+            ema: f64::NAN,
+            best_ema: f64::INFINITY,
+            seen: 0,
+            skipped_in_row: 0,
+            snapshot: None,
+            factor,
+            recoveries,
+            diverged: false,
+        }
+    }
+}
+
+/// Steps of smoothing before the guard judges a loss against the best.
+const GUARD_WARMUP: u64 = 20;
 
 /// The checkpoint format name.
 pub const CHECKPOINT_FORMAT: &str = "delan-lab-checkpoint";
@@ -164,6 +220,7 @@ pub struct Trainer<R: Real, const N: usize> {
     eval_pairs_train: Vec<u32>,
     eval_pairs_test: Vec<u32>,
     skipped: u64,
+    guard: Guard<R>,
 }
 
 fn check_config(c: &TrainConfig) -> Result<(), DelanError> {
@@ -236,7 +293,8 @@ impl<R: Real, const N: usize> Trainer<R, N> {
             None => Split::by_segment(data, &config.split, config.seed),
         };
         let train_samples = Split::samples(data, &split.train);
-        let norm = Normalisation::from_samples(&train_samples)
+        let energy = (config.energy_clamp.energy_j > 0.0).then_some(config.energy_clamp.energy_j);
+        let norm = Normalisation::from_samples_with_energy(&train_samples, energy)
             .ok_or_else(|| DelanError::new("data", "needs at least two training samples"))?;
         let net = Delan::<R, N>::new(
             &config.architecture,
@@ -320,6 +378,7 @@ impl<R: Real, const N: usize> Trainer<R, N> {
             eval_pairs_train,
             eval_pairs_test,
             skipped: 0,
+            guard: Guard::new(1.0, 0),
         };
         match order {
             Some((o, p)) => {
@@ -394,6 +453,11 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         if t.train.fingerprint() != cp.train_fingerprint || t.test.fingerprint() != cp.test_fingerprint {
             return Err(DelanError::new("data", "the data differ from the data the checkpoint was made on"));
         }
+        let mut t = t;
+        if !(cp.learning_rate_factor.is_finite() && cp.learning_rate_factor > 0.0) {
+            return Err(DelanError::new("learning_rate_factor", "must be a positive number"));
+        }
+        t.guard = Guard::new(cp.learning_rate_factor, cp.recoveries);
         Ok(t)
     }
 
@@ -419,29 +483,45 @@ impl<R: Real, const N: usize> Trainer<R, N> {
             samples_seen: self.samples_seen,
             train_fingerprint: self.train.fingerprint(),
             test_fingerprint: self.test.fingerprint(),
+            learning_rate_factor: self.guard.factor,
+            recoveries: self.guard.recoveries,
         }
     }
 
     /// The learning rate of the next step (the cosine schedule from `optimizer.learning_rate` to
-    /// `optimizer.final_learning_rate` over `steps`, unless set by hand).
+    /// `optimizer.final_learning_rate` over `steps`, unless set by hand), times the recoveries'
+    /// back-off factor.
     pub fn learning_rate(&self) -> f64 {
         let o = &self.config.optimizer;
-        match (self.lr_fixed, o.final_learning_rate) {
+        let base = match (self.lr_fixed, o.final_learning_rate) {
             (false, Some(fin)) if self.config.steps > 0 => {
                 let x = (self.step as f64 / self.config.steps as f64).min(1.0);
                 fin + (o.learning_rate - fin) * 0.5 * (1.0 + crate::math::cos(core::f64::consts::PI * x))
             }
             _ => self.lr,
-        }
+        };
+        base * self.guard.factor
     }
 
-    /// Set the learning rate from now on (the schedule stops; Adam's moments are kept).
+    /// Divergences recovered from so far.
+    pub fn recoveries(&self) -> u32 {
+        self.guard.recoveries
+    }
+
+    /// True once the run diverged beyond recovery (it no longer updates).
+    pub fn diverged(&self) -> bool {
+        self.guard.diverged
+    }
+
+    /// Set the learning rate from now on (the schedule stops and the recoveries' back-off is reset;
+    /// Adam's moments are kept).
     pub fn set_learning_rate(&mut self, lr: f64) -> Result<(), DelanError> {
         if !(lr.is_finite() && lr > 0.0) {
             return Err(DelanError::new("learning_rate", format!("must be a positive number, found {lr}")));
         }
         self.lr = lr;
         self.lr_fixed = true;
+        self.guard.factor = 1.0;
         Ok(())
     }
 
@@ -517,6 +597,8 @@ impl<R: Real, const N: usize> Trainer<R, N> {
             loss,
             last,
             skipped: self.skipped,
+            recoveries: self.guard.recoveries,
+            diverged: self.guard.diverged,
         }
     }
 
@@ -576,7 +658,11 @@ impl<R: Real, const N: usize> Trainer<R, N> {
             sums.add(&o.sums);
         }
         let l2 = super::grad::add_weight_decay(&self.net, self.weights.weight_decay, grad);
-        if grad.iter().all(|g| g.is_finite()) {
+        let terms = LossTerms::from_sums(&sums, &self.weights, l2);
+        let finite = grad.iter().all(|g| g.is_finite());
+        if !guard_allows(&mut self.guard, &self.config.recovery, &mut self.net, &mut self.adam, self.step, terms.total, finite) {
+            // Restored a snapshot (or gave up): this step's gradient belongs to the diverged weights.
+        } else if finite {
             adam_update(&mut self.adam, &self.config.optimizer, lr, grad, &mut self.net.params);
             self.net.refresh();
         } else {
@@ -585,8 +671,9 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         }
         self.step += 1;
         self.samples_seen += 2 * npairs as u64;
-        LossTerms::from_sums(&sums, &self.weights, l2)
+        terms
     }
+
 
     /// The loss terms on the whole training (`test = false`) or test set, every sample once.
     pub fn evaluate(&self, test: bool) -> LossTerms {
@@ -601,6 +688,73 @@ impl<R: Real, const N: usize> Trainer<R, N> {
     pub fn model_file(&self, info: TrainingInfo) -> DelanFile {
         DelanFile::from_model(&self.net.cast::<f64>(), Some(self.weights), Some(info))
     }
+}
+
+/// The divergence guard ([`RecoveryConfig`](super::config::RecoveryConfig)): judge this step's
+/// loss, snapshot a healthy run, restore and back off on a divergence. `false` when the step must
+/// not update (restored, or given up).
+fn guard_allows<R: Real, const N: usize>(
+    g: &mut Guard<R>,
+    rc: &super::config::RecoveryConfig,
+    net: &mut Delan<R, N>,
+    adam: &mut AdamState<R>,
+    step: u64,
+    loss: f64,
+    grad_finite: bool,
+) -> bool {
+    if g.diverged {
+        return false;
+    }
+    if !rc.enabled {
+        return true;
+    }
+    g.skipped_in_row = if grad_finite { 0 } else { g.skipped_in_row + 1 };
+    let blown = loss.is_finite() && g.seen >= GUARD_WARMUP && loss > rc.blowup_factor * g.best_ema;
+    let diverging = !loss.is_finite() || blown || g.skipped_in_row >= rc.max_skipped_in_row.max(1);
+    if diverging {
+        if g.recoveries >= rc.max_recoveries {
+            g.diverged = true;
+            return false;
+        }
+        g.recoveries += 1;
+        g.factor *= rc.backoff;
+        g.skipped_in_row = 0;
+        if let Some((params, saved, ema)) = &g.snapshot {
+            net.params.copy_from_slice(params);
+            adam.clone_from(saved);
+            g.ema = *ema;
+            net.refresh();
+        } else {
+            // Diverged before the first snapshot: start the moments afresh at the lower rate.
+            for v in adam.m.iter_mut().chain(adam.v.iter_mut()).chain(adam.v_max.iter_mut()) {
+                *v = R::ZERO;
+            }
+            adam.t = 0;
+            g.ema = f64::NAN;
+            g.seen = 0;
+        }
+        return false;
+    }
+    if !loss.is_finite() {
+        return grad_finite;
+    }
+    g.ema = if g.ema.is_finite() { 0.9 * g.ema + 0.1 * loss } else { loss };
+    g.seen += 1;
+    if g.seen >= GUARD_WARMUP {
+        g.best_ema = g.best_ema.min(g.ema);
+    }
+    let every = rc.snapshot_every.max(1);
+    if grad_finite && step % every == 0 && g.ema <= 2.0 * g.best_ema.min(g.ema) {
+        match &mut g.snapshot {
+            Some((p, a, e)) => {
+                p.copy_from_slice(&net.params);
+                a.clone_from(adam);
+                *e = g.ema;
+            }
+            None => g.snapshot = Some((net.params.clone(), adam.clone(), g.ema)),
+        }
+    }
+    true
 }
 
 /// Loss sums of `net` on the given (non-overlapping) pairs of `set`, in chunks, without gradient.

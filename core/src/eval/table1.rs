@@ -33,8 +33,8 @@ use super::explore::{ExplorationConfig, Explorer};
 use super::trials::{feedback_settings, run_trial, TrialConfig, TrialFailure, TrialResult};
 use crate::control::swingup::{self, pendulum_energy};
 use crate::control::ControlGains;
-use crate::dataset::{columns, Dataset, DatasetError, ExtraColumn};
-use crate::delan::config::{JointFeature, TrainConfig};
+use crate::dataset::{columns, Dataset};
+use crate::delan::config::TrainConfig;
 use crate::delan::file::{DelanFile, TrainingInfo};
 use crate::delan::loss::LossTerms;
 use crate::delan::metrics::{self, Evaluation};
@@ -42,10 +42,8 @@ use crate::delan::train::{Executor, Trainer};
 use crate::delan::DelanModel;
 use crate::math;
 use crate::model::{LagrangianModel, State, StateTerms};
-use crate::plant::{MotorModel, System};
+use crate::plant::System;
 use crate::rng::Rng;
-use crate::sensor;
-use crate::sim::plant::apply_zero_phase;
 use crate::sim::{PlantConfig, PlantMode, CONTROL_PERIOD_S};
 use crate::sysid::fit::{self, Derivatives, FitOptions, SysidFit};
 use crate::sysid::Structure;
@@ -86,32 +84,6 @@ pub const PAPER_TABLE1: [(System, PlantMode, [f64; 3]); 4] = [
 /// The paper's success rate for one cell and model, if it reports one.
 pub fn paper_success_rate(system: System, plant: PlantMode, model: ModelKind) -> Option<f64> {
     PAPER_TABLE1.iter().find(|(s, p, _)| *s == system && *p == plant).map(|(_, _, r)| r[model.index()])
-}
-
-/// How the exploration data are prepared for DeLaN.
-///
-/// The exploration data's accelerations are double central differences of the (quantised) encoder
-/// positions through a zero-phase low-pass; the motor force is computed from the applied voltage,
-/// unfiltered. On the realistic plant the encoder quantisation, amplified by the double difference,
-/// and the acceleration content the low-pass removes while the force keeps it, bias what the network
-/// learns — in particular the ratio of the pendulum's kinetic to potential energy, which the energy
-/// controller needs to within about a percent on the Cartpole (`docs/reproduction.md`). The remedy is
-/// the one SysID's parallel filter applies: a lower derivative cutoff (less quantisation noise) and
-/// the motor force passed through the same low-pass as the accelerations, so that both sides of
-/// `τ = H q̈ + c + g − τ_f` carry the same frequency band.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DelanPreprocessing {
-    /// Cutoff of the zero-phase derivative filter (rad/s).
-    pub derivative_cutoff_rad_s: f64,
-    /// Pass the motor force through the acceleration's low-pass (the zero-phase filter, twice).
-    pub filter_torque: bool,
-}
-
-impl Default for DelanPreprocessing {
-    fn default() -> Self {
-        Self { derivative_cutoff_rad_s: 100.0, filter_torque: true }
-    }
 }
 
 /// How much work one [`Table1Run::step`] does.
@@ -645,42 +617,7 @@ pub fn energy_diagnostic<M: LagrangianModel<2> + ?Sized, T: LagrangianModel<2> +
     }
 }
 
-/// DeLaN's training data from exploration data ([`DelanPreprocessing`]): velocities and accelerations
-/// recomputed from the positions by the zero-phase filter at the cutoff, the motor force from the
-/// `voltage_applied` column with those velocities, and — with `filter_torque` — the motor force
-/// through the low-pass the accelerations passed (the zero-phase filter twice: once for `q̇`, once
-/// for `q̈`). The result keeps only the required columns and `voltage_applied`.
-pub fn delan_training_data(
-    data: &Dataset<2>,
-    motor: &MotorModel,
-    pre: &DelanPreprocessing,
-) -> Result<Dataset<2>, DatasetError> {
-    let volts = data.extra(columns::VOLTAGE_APPLIED).ok_or_else(|| DatasetError {
-        line: 0,
-        column: Some(columns::VOLTAGE_APPLIED.into()),
-        message: "column needed to recompute the motor force".into(),
-    })?;
-    let mut out = Dataset {
-        samples: data.samples.clone(),
-        extras: vec![ExtraColumn { name: columns::VOLTAGE_APPLIED.into(), values: volts.to_vec() }],
-        comments: data.comments.iter().filter(|c| !c.starts_with("derivatives=")).cloned().collect(),
-    };
-    apply_zero_phase(&mut out, motor, pre.derivative_cutoff_rad_s)?;
-    let mut note = format!("derivatives=zero-phase cutoff_rad_s={}", pre.derivative_cutoff_rad_s);
-    if pre.filter_torque && out.samples.len() > 1 {
-        for j in 0..2 {
-            let tau: Vec<f64> = out.samples.iter().map(|s| s.tau[j]).collect();
-            let once = sensor::zero_phase_lowpass(&tau, pre.derivative_cutoff_rad_s, CONTROL_PERIOD_S);
-            let twice = sensor::zero_phase_lowpass(&once, pre.derivative_cutoff_rad_s, CONTROL_PERIOD_S);
-            for (s, v) in out.samples.iter_mut().zip(twice) {
-                s.tau[j] = v;
-            }
-        }
-        note.push_str(" torque=low-pass (matched to the accelerations)");
-    }
-    out.comments.push(note);
-    Ok(out)
-}
+pub use super::learning::{training_data as delan_training_data, DelanPreprocessing};
 
 /// Samples left out at each end of the test trajectory: the zero-phase filter's edges (one-sided
 /// differences, reflected padding) make the first and last 0.1 s of derivatives unreliable.
@@ -972,11 +909,12 @@ impl Table1Run {
     /// The DeLaN training configuration of a cell.
     pub fn train_config(config: &Table1Config, plant: &PlantConfig) -> TrainConfig {
         let mut c = config.train.clone();
+        let lab = super::learning::train_config(plant.system(), plant.model.upright_energy_j(), c.steps, c.seed);
         if c.energy_clamp.energy_j == 0.0 {
-            c.energy_clamp.energy_j = plant.model.upright_energy_j();
+            c.energy_clamp.energy_j = lab.energy_clamp.energy_j;
         }
-        if c.architecture.features.is_empty() && plant.system() == System::Cartpole {
-            c.architecture.features = vec![JointFeature::Prismatic, JointFeature::Revolute];
+        if c.architecture.features.is_empty() {
+            c.architecture.features = lab.architecture.features;
         }
         c
     }

@@ -3,23 +3,23 @@
 //! these; nothing here runs a clock or a thread.
 
 use crate::dataset::Dataset;
-use crate::delan::config::{JointFeature, TrainConfig};
+use crate::delan::config::TrainConfig;
 use crate::plant::{AnalyticModel, System};
 use crate::sysid::file::{DataInfo, SysidFile};
 use crate::sysid::fit::{self, FitOptions, FitReport};
 use crate::sysid::structure::Structure;
 use alloc::string::{String, ToString};
-use alloc::vec;
 
 /// The DeLaN training configuration the lab uses for a system: the defaults with the energy clamp at
 /// the system's published upright energy and, for the Cartpole, a prismatic first joint.
 pub fn delan_config(system: System) -> TrainConfig {
-    let mut c = TrainConfig::default();
-    c.energy_clamp.energy_j = AnalyticModel::default_for(system).upright_energy_j();
-    if system == System::Cartpole {
-        c.architecture.features = vec![JointFeature::Prismatic, JointFeature::Revolute];
-    }
-    c
+    let d = TrainConfig::default();
+    crate::eval::learning::train_config(
+        system,
+        AnalyticModel::default_for(system).upright_energy_j(),
+        crate::eval::learning::DEFAULT_STEPS,
+        d.seed,
+    )
 }
 
 /// Fit the SysID baseline to a data set of `system` (known structure from the published geometry)

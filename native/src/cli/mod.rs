@@ -8,6 +8,7 @@ mod common;
 mod delan_io;
 mod emulate;
 mod eval;
+mod learn;
 mod model_file;
 mod params;
 mod ports;
@@ -68,6 +69,9 @@ enum Command {
     Train(train::Args),
     /// Evaluate a model (analytic or a model file) on a data set.
     Eval(eval::Args),
+    /// The whole learning loop on the simulated rig: record, train, judge with the quality gate,
+    /// optionally swing up; `--seeds` gives the spread over seeds.
+    Learn(learn::Args),
     /// Reproduce the paper's Table I and Figs. 3–5: data, SysID, DeLaN, nMSE and swing-up trials on
     /// both systems and plants.
     Table1(table1::Args),
@@ -92,6 +96,7 @@ pub fn run() -> CliResult {
         Command::Bench(a) => bench::run(a),
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Learn(a) => learn::run(a),
         Command::Table1(a) => table1::run(a),
     }
 }
