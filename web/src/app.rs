@@ -75,6 +75,9 @@ pub struct Elements {
     pub(crate) prog_train: HtmlElement,
     pub(crate) txt_train: Element,
     pub(crate) btn_train: HtmlElement,
+    pub(crate) btn_learn: HtmlElement,
+    pub(crate) prog_learn: HtmlElement,
+    pub(crate) txt_learn: Element,
     pub(crate) btn_pause: HtmlElement,
     pub(crate) btn_stop: HtmlElement,
     pub(crate) prog_trials: HtmlElement,
@@ -109,6 +112,9 @@ impl Elements {
             prog_train: dom::by_id("prog-train")?,
             txt_train: dom::by_id("txt-train")?,
             btn_train: dom::by_id("btn-train")?,
+            btn_learn: dom::by_id("btn-learn")?,
+            prog_learn: dom::by_id("prog-learn")?,
+            txt_learn: dom::by_id("txt-learn")?,
             btn_pause: dom::by_id("btn-train-pause")?,
             btn_stop: dom::by_id("btn-train-stop")?,
             prog_trials: dom::by_id("prog-trials")?,
@@ -145,6 +151,15 @@ pub struct Training {
     pub system: Option<System>,
 }
 
+/// The one-click "Learn" flow: record, train, install and swing up.
+#[derive(Clone, Copy, Debug)]
+pub struct LearnFlow {
+    /// When the user clicked (ms, `performance.now()`).
+    pub started_ms: f64,
+    /// Training has started.
+    pub training: bool,
+}
+
 /// The running lab.
 pub struct App {
     /// The core session.
@@ -173,6 +188,8 @@ pub struct App {
     pub trials: Option<TrialsProgress>,
     /// A PNG of the next frame is wanted.
     pub capture_png: bool,
+    /// The one-click flow, while it runs.
+    pub learn_flow: Option<LearnFlow>,
     last_frame_ms: Option<f64>,
     frame_ms: f64,
     notice_until_ms: f64,
@@ -206,6 +223,7 @@ impl App {
             trials_worker: None,
             trials: None,
             capture_png: false,
+            learn_flow: None,
             last_frame_ms: None,
             frame_ms: 0.0,
             notice_until_ms: 0.0,
@@ -321,9 +339,22 @@ impl App {
             let _ = self.el.prog_record.set_attribute("value", &format!("{:.4}", p.fraction));
             set_text(&self.el.txt_dataset, &format!("recording… {:.0} / {:.0} s simulated", p.t_s, p.duration_s));
             set_data("recording", &format!("{:.3}", p.fraction));
+            if let Some(flow) = self.learn_flow.as_mut() {
+                let _ = self.el.prog_learn.set_attribute("value", &format!("{:.4}", 0.1 * p.fraction));
+                set_text(&self.el.txt_learn, &format!("recording… {:.0} / {:.0} s simulated", p.t_s, p.duration_s));
+                if p.done {
+                    flow.training = true;
+                }
+            }
             if p.done {
                 set_data("recording", "done");
                 self.dataset_changed(true);
+                if self.learn_flow.is_some() {
+                    let settings = crate::wiring::train_settings_json();
+                    if let Err(e) = self.start_training(&settings) {
+                        self.learn_flow_finished(false, &e);
+                    }
+                }
             }
         }
     }
@@ -405,7 +436,17 @@ impl App {
     fn on_training(&mut self, r: Response) {
         match r {
             Response::Ready => {}
-            Response::Progress { step, steps, learning_rate, loss, steps_per_s, samples_per_s, paused } => {
+            Response::Progress {
+                step,
+                steps,
+                learning_rate,
+                loss,
+                steps_per_s,
+                samples_per_s,
+                paused,
+                gate,
+                recoveries,
+            } => {
                 self.training.losses.push(LossPoint {
                     step: step as f64,
                     terms: [loss.inverse, loss.forward, loss.energy_conservation, loss.energy_coherence, loss.total],
@@ -428,14 +469,38 @@ impl App {
                     loss.energy_conservation,
                     loss.energy_coherence
                 );
+                if recoveries > 0 {
+                    self.training.status.push_str(&format!(
+                        "\nrecovered from {recoveries} divergence(s): restored the last good weights, lower learning rate"
+                    ));
+                }
+                if let Some(g) = &gate {
+                    self.training.status.push_str(&format!("\nquality check: {g}"));
+                }
                 set_text(&self.el.txt_train, &self.training.status);
+                let left = steps.saturating_sub(step) as f64 / steps_per_s.max(1.0);
+                self.learn_flow_progress(step as f64 / steps.max(1) as f64, left, gate.as_deref());
                 set_data("trainStep", &step.to_string());
                 set_data("trainStepsPerS", &format!("{steps_per_s:.0}"));
             }
-            Response::Model { json, done, step, wall_s } => {
+            Response::Model { json, done, step, wall_s, gate } => {
                 let system = self.training.system.unwrap_or(self.lab.setup().system);
                 if system != self.lab.setup().system {
                     self.notify("training finished for the other system; switch back to use it");
+                }
+                if let Some(g) = gate.as_ref().filter(|g| !g.is_ready()) {
+                    // The quality gate rejected the final model: never swap it in.
+                    self.training.worker = None;
+                    self.training.paused = false;
+                    set_text(
+                        &self.el.txt_train,
+                        &format!("trained {step} steps in {wall_s:.1} s — not installed: {}", g.message),
+                    );
+                    self.set_training_buttons(false);
+                    set_data("trainGate", "rejected");
+                    set_data("trainDone", &format!("{wall_s:.2}"));
+                    self.learn_flow_finished(false, &g.message);
+                    return;
                 }
                 match self.lab.install_model_file(&json) {
                     Ok(_) => {
@@ -445,15 +510,17 @@ impl App {
                         if done {
                             self.training.worker = None;
                             self.training.paused = false;
+                            let verdict = gate.as_ref().map_or(String::new(), |g| format!("\n{}", g.message));
                             set_text(
                                 &self.el.txt_train,
                                 &format!(
-                                    "{}\ntrained {step} steps in {wall_s:.1} s — choose “DeLaN” as the model",
-                                    self.training.status
+                                    "trained {step} steps in {wall_s:.1} s{verdict}\nchoose “DeLaN” as the model",
                                 ),
                             );
                             self.set_training_buttons(false);
+                            set_data("trainGate", if gate.is_some() { "ready" } else { "" });
                             set_data("trainDone", &format!("{wall_s:.2}"));
+                            self.learn_flow_finished(true, "");
                         }
                     }
                     Err(e) => {
@@ -461,6 +528,7 @@ impl App {
                         if done {
                             self.training.worker = None;
                             self.set_training_buttons(false);
+                            self.learn_flow_finished(false, &e.to_string());
                         }
                     }
                 }
@@ -470,8 +538,68 @@ impl App {
                 self.training.worker = None;
                 self.set_training_buttons(false);
                 set_data("trainError", &message);
+                self.learn_flow_finished(false, &message);
             }
             Response::Sysid { .. } | Response::Trials { .. } => {}
+        }
+    }
+
+    /// Start the one-click flow: record with the page's settings, then train, install, swing up.
+    pub fn start_learn_flow(&mut self, record_s: f64) -> Result<(), String> {
+        if self.learn_flow.is_some() || self.training.worker.is_some() {
+            return Err("learning is already running".into());
+        }
+        self.lab.start_recording(record_s).map_err(|e| e.to_string())?;
+        set_data("recording", "0");
+        set_data("learn", "running");
+        self.learn_flow = Some(LearnFlow { started_ms: now_ms(), training: false });
+        let _ = self.el.btn_learn.set_attribute("disabled", "");
+        set_text(&self.el.txt_learn, "recording…");
+        Ok(())
+    }
+
+    /// The training part of the flow reported progress (`fraction` of the planned steps, the ETA of
+    /// the rest at the current rate).
+    fn learn_flow_progress(&self, fraction: f64, eta_s: f64, gate: Option<&str>) {
+        if self.learn_flow.is_none() {
+            return;
+        }
+        let _ = self.el.prog_learn.set_attribute("value", &format!("{:.4}", 0.1 + 0.9 * fraction));
+        set_text(
+            &self.el.txt_learn,
+            &format!(
+                "training… at most {eta_s:.0} s more (it stops as soon as the quality check accepts the model){}",
+                gate.map_or(String::new(), |g| format!("\n{g}"))
+            ),
+        );
+    }
+
+    /// The flow's training ended: on success choose DeLaN and reset, so the swing-up starts.
+    pub fn learn_flow_finished(&mut self, ok: bool, why: &str) {
+        let Some(flow) = self.learn_flow.take() else { return };
+        let _ = self.el.btn_learn.remove_attribute("disabled");
+        let elapsed_s = (now_ms() - flow.started_ms) / 1000.0;
+        if ok {
+            match self.lab.set_model(ModelKind::Delan) {
+                Ok(()) => {
+                    self.lab.reset();
+                    self.setup_changed();
+                    let _ = self.el.prog_learn.set_attribute("value", "1");
+                    set_text(
+                        &self.el.txt_learn,
+                        &format!("learned in {elapsed_s:.1} s — the controller now uses the DeLaN; watch it swing up"),
+                    );
+                    set_data("learn", "done");
+                    set_data("learnS", &format!("{elapsed_s:.2}"));
+                }
+                Err(e) => {
+                    set_text(&self.el.txt_learn, &format!("the learned model could not be used: {e}"));
+                    set_data("learn", "failed");
+                }
+            }
+        } else {
+            set_text(&self.el.txt_learn, &format!("not installed after {elapsed_s:.1} s: {why}"));
+            set_data("learn", "failed");
         }
     }
 
@@ -492,12 +620,12 @@ impl App {
 
     /// Start training a DeLaN on the current data set in a worker.
     pub fn start_training(&mut self, settings_json: &str) -> Result<(), String> {
-        let data = self.lab.dataset().ok_or("record or import a data set first")?;
+        let data = self.lab.training_dataset().ok_or("record or import a data set first")?;
         let worker = WorkerClient::spawn()?;
         let system = self.lab.setup().system;
         worker.send(
             &Request::Train { system: system.id().into(), config: settings_json.into() },
-            Some(worker_protocol::rows_from_dataset(data)),
+            Some(worker_protocol::rows_from_dataset(&data)),
         )?;
         self.training = Training {
             worker: Some(worker),

@@ -284,7 +284,8 @@ fn select_tab(name: &str) {
     }
 }
 
-fn train_settings_json() -> String {
+/// The training settings of the Learn pane as a partial configuration (JSON).
+pub(crate) fn train_settings_json() -> String {
     let width: usize = select_value("sel-width").parse().unwrap_or(64);
     let depth: usize = select_value("sel-depth").parse().unwrap_or(2).clamp(1, 4);
     let act = select_value("sel-act");
@@ -305,6 +306,14 @@ fn wire_learning(app: &Shared) -> Result<(), String> {
         match app.lab.start_recording(secs) {
             Ok(()) => set_data("recording", "0"),
             Err(e) => app.notify(&e.to_string()),
+        }
+    })?;
+    let a = Rc::clone(app);
+    listen_id("btn-learn", "click", move |_e: web_sys::Event| {
+        let mut app = a.borrow_mut();
+        let secs: f64 = input_value("inp-record-s").parse().unwrap_or(120.0);
+        if let Err(e) = app.start_learn_flow(secs) {
+            app.notify(&e);
         }
     })?;
     let a = Rc::clone(app);

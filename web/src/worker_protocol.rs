@@ -102,6 +102,12 @@ pub enum Response {
         samples_per_s: f64,
         /// Paused.
         paused: bool,
+        /// The quality gate's verdict at its last check (`delan::gate`), if it has judged yet.
+        #[serde(default)]
+        gate: Option<String>,
+        /// Divergences recovered from so far.
+        #[serde(default)]
+        recoveries: u32,
     },
     /// A model file (DeLaN JSON, the format `lab-native` loads).
     Model {
@@ -113,6 +119,10 @@ pub enum Response {
         step: u64,
         /// Wall time spent training (s).
         wall_s: f64,
+        /// The quality gate's report on the held-out data (on the final model; `None` for a
+        /// snapshot). A model the gate rejects is not installed.
+        #[serde(default)]
+        gate: Option<lab_core::delan::gate::GateReport>,
     },
     /// A SysID fit.
     Sysid {

@@ -94,6 +94,28 @@ pub fn run(args: &[String]) -> Result<(), String> {
         "delan_native",
         run_json(&tb, "DeLaN native (lab-native bench)", cmd(&tb, &native, &["bench", "--json"])),
     ));
+    // The learning loop with the page's defaults over seeds of data and initialisation: the gate's
+    // acceptance, steps and wall time to an accepted model, 30 swing-ups per seed.
+    let (seeds, trials) = if quick { ("0..2", "5") } else { ("0..10", "30") };
+    for (key, system, plant) in [
+        ("learn_furuta_ideal", "furuta", "ideal"),
+        ("learn_furuta_realistic", "furuta", "realistic"),
+        ("learn_cartpole_ideal", "cartpole", "ideal"),
+        ("learn_cartpole_realistic", "cartpole", "realistic"),
+    ] {
+        results.push((
+            key,
+            run_json(
+                &tb,
+                &format!("learning loop, {system} / {plant} (seeds {seeds}, {trials} swing-ups each)"),
+                cmd(
+                    &tb,
+                    &native,
+                    &["learn", "--system", system, "--plant", plant, "--seeds", seeds, "--trials", trials, "--json"],
+                ),
+            ),
+        ));
+    }
     results.push((
         "simulator_native",
         run_json(

@@ -768,6 +768,14 @@ impl Lab {
         self.dataset.as_ref()
     }
 
+    /// The data set prepared for DeLaN training the way every shell prepares it
+    /// ([`learning::prepare_or_keep`](crate::eval::learning::prepare_or_keep): zero-phase derivatives
+    /// and the matched torque low-pass where the data carry `voltage_applied`).
+    pub fn training_dataset(&self) -> Option<Dataset<2>> {
+        let data = self.dataset.as_ref()?;
+        Some(crate::eval::learning::prepare_or_keep(data, &self.setup.plant.model.motor()).0)
+    }
+
     /// Import a data set (CSV text in the dataset format); the error names line and column.
     pub fn import_dataset(&mut self, csv: &str) -> Result<usize, LabError> {
         let data = Dataset::<2>::from_csv(csv).map_err(|e| LabError::BadInput(e.to_string()))?;

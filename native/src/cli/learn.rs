@@ -237,7 +237,7 @@ pub fn run(args: Args) -> CliResult {
         runs,
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary).map_err(|e| CliError::Usage(e.to_string()))?);
+        println!("{}", serde_json::to_string(&summary).map_err(|e| CliError::Usage(e.to_string()))?);
     } else if seeds.len() > 1 {
         println!(
             "{} / {}: gate accepted {}/{}{}",

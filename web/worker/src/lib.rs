@@ -15,7 +15,10 @@ mod worker {
     use lab_core::delan::config::TrainConfig;
     use lab_core::delan::file::TrainingInfo;
     use lab_core::delan::loss::LossTerms;
+    use lab_core::dataset::Sample;
+    use lab_core::delan::gate::{self, GateReport, GateThresholds};
     use lab_core::delan::train::{Serial, Trainer};
+    use lab_core::eval::learning::{self, LearnSettings};
     use lab_core::plant::System;
     use std::cell::RefCell;
     use std::rc::Rc;
@@ -25,6 +28,10 @@ mod worker {
 
     struct Job {
         trainer: Trainer<f32, 2>,
+        /// The held-out samples the quality gate judges on.
+        held_out: Vec<Sample<2>>,
+        /// The gate's last verdict.
+        gate: Option<GateReport>,
         steps: u64,
         paused: bool,
         stop: bool,
@@ -74,6 +81,11 @@ mod worker {
         let _ = wasm_bindgen_futures::JsFuture::from(p).await;
     }
 
+    /// Judge the current model on the held-out data.
+    fn judge(job: &mut Job) -> &GateReport {
+        job.gate.insert(gate::assess(&job.trainer.model(), &job.held_out, &GateThresholds::default()))
+    }
+
     fn model_response(job: &Job, done: bool) -> Response {
         let info = TrainingInfo {
             steps: job.trainer.steps_done(),
@@ -89,6 +101,7 @@ mod worker {
             done,
             step: job.trainer.steps_done(),
             wall_s: job.wall_s,
+            gate: if done { job.gate.clone() } else { None },
         }
     }
 
@@ -103,7 +116,12 @@ mod worker {
                     job.snapshot = false;
                     send(&model_response(job, false));
                 }
-                if job.stop || job.trainer.steps_done() >= job.steps {
+                let at_end = job.trainer.steps_done() >= job.steps;
+                if job.stop || at_end {
+                    // The final model is judged; one accepted at a check is already.
+                    if !job.gate.as_ref().is_some_and(GateReport::is_ready) {
+                        judge(job);
+                    }
                     send(&model_response(job, true));
                     st.job = None;
                     return;
@@ -117,7 +135,9 @@ mod worker {
             let progress = {
                 let mut st = state.borrow_mut();
                 let Some(job) = st.job.as_mut().filter(|j| j.generation == generation) else { return };
-                let k = chunk.min(job.steps - job.trainer.steps_done()).max(1);
+                let every = LearnSettings::default().check_every.max(1);
+                let until_check = every - job.trainer.steps_done() % every;
+                let k = chunk.min(job.steps - job.trainer.steps_done()).min(until_check).max(1);
                 let t0 = js_sys::Date::now();
                 let p = job.trainer.run(k, &mut Serial { shards: 1 });
                 let dt = ((js_sys::Date::now() - t0) / 1000.0).max(1e-6);
@@ -125,7 +145,19 @@ mod worker {
                 // Aim at ~40 ms per chunk so control messages are handled promptly.
                 let per_step = dt / k as f64;
                 chunk = ((0.04 / per_step) as u64).clamp(1, 2000);
-                if !p.loss.total.is_finite() {
+                // The quality gate at every check: training stops at the first model it accepts.
+                if job.trainer.steps_done() % every == 0 && judge(job).is_ready() {
+                    job.stop = true;
+                }
+                if p.diverged {
+                    error(format!(
+                        "training diverged at step {} after {} recoveries; lower the learning rate or the energy weights",
+                        p.step, p.recoveries
+                    ));
+                    st.job = None;
+                    return;
+                }
+                if !p.loss.total.is_finite() && p.recoveries == 0 {
                     error(format!(
                         "training diverged at step {} (loss {}); lower the learning rate or the energy weights",
                         p.step, p.loss.total
@@ -141,6 +173,8 @@ mod worker {
                     steps_per_s: k as f64 / dt,
                     samples_per_s: (k * job.trainer.config().batch_size as u64) as f64 / dt,
                     paused: job.paused,
+                    gate: job.gate.as_ref().map(|g| g.message.clone()),
+                    recoveries: p.recoveries,
                 }
             };
             send(&progress);
@@ -168,11 +202,14 @@ mod worker {
                         .map_err(|e| format!("training settings: {e}"))?;
                 let dataset = protocol::dataset_from_rows(&system, &data()?)?;
                 let trainer = Trainer::<f32, 2>::new(&config, &dataset, None).map_err(|e| e.to_string())?;
+                let held_out = learning::held_out(&trainer, &dataset);
                 let mut st = state.borrow_mut();
                 st.generation += 1;
                 let generation = st.generation;
                 st.job = Some(Job {
                     trainer,
+                    held_out,
+                    gate: None,
                     steps: config.steps,
                     paused: false,
                     stop: false,
