@@ -43,13 +43,16 @@ pub struct GateThresholds {
     pub max_ratio_error: f64,
     /// Largest accepted held-out forward-model nMSE of the passive joint (the pendulum).
     pub max_forward_nmse: f64,
-    /// Largest accepted held-out forward-model nMSE of the active joint (arm or cart).
+    /// Largest accepted held-out forward-model nMSE of the active joint (arm or cart). Loose by
+    /// design: on prepared exploration data the plant's own analytic model scores 0.08 (Furuta,
+    /// ideal) to 0.17 (realistic: stiction, quantisation) here, since the matched low-pass and the
+    /// unmodelled stiction are in the data; a learned model fits them and scores lower.
     pub max_active_forward_nmse: f64,
 }
 
 impl Default for GateThresholds {
     fn default() -> Self {
-        Self { max_ratio_error: 0.005, max_forward_nmse: 0.02, max_active_forward_nmse: 0.05 }
+        Self { max_ratio_error: 0.005, max_forward_nmse: 0.02, max_active_forward_nmse: 0.25 }
     }
 }
 

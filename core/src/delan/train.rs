@@ -503,6 +503,11 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         base * self.guard.factor
     }
 
+    /// True when every parameter is finite.
+    pub fn params_finite(&self) -> bool {
+        self.net.params().iter().all(|p| p.is_finite())
+    }
+
     /// Divergences recovered from so far.
     pub fn recoveries(&self) -> u32 {
         self.guard.recoveries

@@ -3,12 +3,13 @@
 use super::delan_io::{read_config, read_dataset, read_text, system_of, write_text};
 use crate::error::{CliError, CliResult};
 use crate::threads::Threads;
-use lab_core::delan::config::{JointFeature, TrainConfig};
+use lab_core::delan::config::TrainConfig;
+use lab_core::delan::gate::{self, GateReport, GateThresholds};
+use lab_core::eval::learning::LearnSettings;
 use lab_core::delan::file::TrainingInfo;
 use lab_core::delan::loss::LossTerms;
 use lab_core::delan::metrics;
 use lab_core::delan::train::{Checkpoint, Trainer};
-use lab_core::plant::System;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -49,6 +50,14 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Train on the data as they are: no zero-phase re-derivation of `q̇`, `q̈` and no matched
+    /// low-pass of the motor force (which apply by default where the data carry `voltage_applied`).
+    #[arg(long)]
+    raw: bool,
+    /// Run every step even after the quality gate has accepted the model (default: stop at the
+    /// first accepted check, every 250 steps, as the page does).
+    #[arg(long)]
+    all_steps: bool,
 }
 
 fn fmt_terms(t: &LossTerms) -> String {
@@ -68,21 +77,36 @@ pub fn run(args: Args) -> CliResult {
 }
 
 fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
-    let data = read_dataset(&args.data)?;
-    let test = args.test.as_ref().map(|p| read_dataset(p)).transpose()?;
+    let system = {
+        let d = read_dataset(&args.data)?;
+        system_of(&d)
+    };
+    let prepare = |d: lab_core::dataset::Dataset<2>| match system {
+        Some(sys) if !args.raw => {
+            let motor = lab_core::plant::AnalyticModel::default_for(sys).motor();
+            lab_core::eval::learning::prepare_or_keep(&d, &motor).0
+        }
+        _ => d,
+    };
+    let data = prepare(read_dataset(&args.data)?);
+    let test = args.test.as_ref().map(|p| read_dataset(p)).transpose()?.map(prepare);
     let (mut config, keys) = match &args.config {
         Some(p) => read_config(p)?,
-        None => (TrainConfig::default(), Vec::new()),
+        None => (TrainConfig { steps: lab_core::eval::learning::DEFAULT_STEPS, ..TrainConfig::default() }, Vec::new()),
     };
-    if let Some(sys) = system_of(&data) {
+    if let Some(sys) = system {
+        // The lab's one configuration builder supplies what the file does not set.
+        let lab = lab_core::eval::learning::train_config(
+            sys,
+            lab_core::plant::AnalyticModel::default_for(sys).upright_energy_j(),
+            config.steps,
+            config.seed,
+        );
         if !keys.iter().any(|k| k == "energy_clamp") {
-            config.energy_clamp.energy_j = match sys {
-                System::Furuta => lab_core::plant::furuta::FurutaParams::default().upright_energy_j(),
-                System::Cartpole => lab_core::plant::cartpole::CartpoleParams::default().upright_energy_j(),
-            };
+            config.energy_clamp = lab.energy_clamp;
         }
-        if config.architecture.features.is_empty() && sys == System::Cartpole {
-            config.architecture.features = vec![JointFeature::Prismatic, JointFeature::Revolute];
+        if config.architecture.features.is_empty() {
+            config.architecture.features = lab.architecture.features;
         }
     }
     if let Some(s) = args.steps {
@@ -130,6 +154,14 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
     let chunk = 25;
     let mut done = 0;
     let mut test_msg = String::new();
+    let held_out = match &test {
+        Some(t) => t.samples.clone(),
+        None => lab_core::eval::learning::held_out(&trainer, &data),
+    };
+    let thresholds = GateThresholds::default();
+    let check_every = LearnSettings::default().check_every;
+    let mut verdict: Option<GateReport> = None;
+    let mut stopped_early = false;
     while done < total {
         let k = chunk.min(total - done);
         let p = trainer.run(k, &mut exec);
@@ -137,6 +169,25 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
         bar.set_position(done);
         if n_test > 0 && (done % (chunk * 20) == 0 || done == total) {
             test_msg = format!(" | test {:.3e}", trainer.evaluate(true).total);
+        }
+        if done % check_every == 0 || done == total {
+            let g = gate::assess(&trainer.model(), &held_out, &thresholds);
+            test_msg.push_str(&format!(" | {}", g.message));
+            let ready = g.is_ready();
+            verdict = Some(g);
+            if ready && !args.all_steps && done < total {
+                stopped_early = true;
+                bar.set_message(format!("{}{test_msg}", fmt_terms(&p.loss)));
+                break;
+            }
+        }
+        if p.diverged {
+            bar.abandon();
+            return Err(CliError::Failed(format!(
+                "training diverged at step {done} after {} recoveries (try a lower optimizer.learning_rate or smaller \
+                 loss weights)",
+                p.recoveries
+            )));
         }
         bar.set_message(format!("{}{test_msg}", fmt_terms(&p.loss)));
         if p.skipped > 0 && p.skipped * 10 > done {
@@ -174,7 +225,14 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
         let text = serde_json::to_string(&trainer.checkpoint()).map_err(|e| CliError::Failed(e.to_string()))?;
         write_text(cp, &text)?;
     }
+    let verdict = verdict.unwrap_or_else(|| gate::assess(&trainer.model(), &held_out, &thresholds));
     if !args.quiet {
+        if stopped_early {
+            eprintln!(
+                "stopped at step {done} of {total}: the quality gate accepted the model (--all-steps trains them all)"
+            );
+        }
+        eprintln!("quality gate: {}", verdict.message);
         eprintln!("train: {}", fmt_terms(&final_train));
         if let Some(t) = &final_test {
             eprintln!("test:  {}", fmt_terms(t));
