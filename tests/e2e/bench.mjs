@@ -73,6 +73,29 @@ try {
     total: (tBalanced - t0) / 1000, record: (tRecorded - t0) / 1000, train: (tTrained - tRecorded) / 1000, swing_up: (tBalanced - tTrained) / 1000,
   };
   await page.close();
+
+  // One click, the page's defaults: "Learn" → trained and installed → balanced, for each system.
+  for (const system of ['furuta', 'cartpole']) {
+    const { page: p } = await openLab(browser, `${server.url}#system=${system}`);
+    await p.click('#tab-learn');
+    const c0 = Date.now();
+    await p.click('#btn-learn');
+    await p.waitForFunction(() => ['done', 'failed'].includes(document.body.dataset.learn), null, { timeout: 600_000 });
+    const cLearned = Date.now();
+    const st = await state(p);
+    let cBalanced = null;
+    if (st.learn === 'done') {
+      await p.waitForFunction(() => {
+        const d = document.body.dataset; const a = Number(d.alpha);
+        return d.mode === 'balance' && Math.abs(Math.atan2(Math.sin(a), Math.cos(a))) < 0.2 && Number(d.t) > 0.5;
+      }, null, { timeout: 120_000 }).then(() => { cBalanced = Date.now(); }, () => {});
+    }
+    result[`one_click_${system}_s`] = {
+      outcome: st.learn, steps: Number(st.trainStep), learned: (cLearned - c0) / 1000,
+      balanced: cBalanced === null ? null : (cBalanced - c0) / 1000, train_wall_s: Number(st.trainDone),
+    };
+    await p.close();
+  }
 } finally {
   await cleanup();
   await server.close();

@@ -110,7 +110,9 @@ const tests = [
     assert(Number(s1.t) > t0, 'the simulation kept running during training');
     const loss = await page.textContent('#txt-train');
     assert(/inverse/.test(loss), `training status shows the loss terms: ${loss}`);
-    console.log(`        trained 3000 steps in ${Number(s1.trainDone).toFixed(1)} s (${s1.trainStepsPerS} steps/s in the last chunk)`);
+    console.log(`        trained ${s1.trainStep} steps in ${Number(s1.trainDone).toFixed(1)} s (${s1.trainStepsPerS} steps/s in the last chunk; stops once the gate accepts)`);
+    assert(s1.trainGate === 'ready', `the quality gate's verdict: ${s1.trainGate} (${loss})`);
+    assert(/ready for swing-up/.test(loss), `the page says the model is ready: ${loss}`);
     assert(s1.models.includes('delan'), `models available: ${s1.models}`);
     await page.selectOption('#sel-model', 'delan');
     await page.waitForFunction(() => document.body.dataset.model === 'delan');
@@ -135,6 +137,34 @@ const tests = [
     const r = await state(page);
     assert(r.restored.includes('DeLaN (furuta)'), `restored after reload: ${r.restored}`);
     assert(r.models.includes('delan'), `models after reload: ${r.models}`);
+    await page.close();
+  }],
+  ['one click on the Cartpole with the page defaults: Learn records, trains until the gate accepts, installs, balances', async () => {
+    const { page, problems } = await openLab(browser, `${server.url}#system=cartpole`);
+    await page.click('#tab-learn');
+    const t0 = Date.now();
+    await page.click('#btn-learn');
+    await page.waitForFunction(() => ['done', 'failed'].includes(document.body.dataset.learn), null, { timeout: 300_000 });
+    const s = await state(page);
+    const said = await page.textContent('#txt-learn');
+    assert(s.learn === 'done', `Learn did not finish: ${said} / ${await page.textContent('#txt-train')}`);
+    assert(s.model === 'delan', `the controller uses ${s.model}`);
+    assert(/ready for swing-up/.test(await page.textContent('#txt-train')), 'the gate verdict is shown');
+    const tLearned = Date.now();
+    await page.evaluate(() => {
+      window.__held = 0; window.__last = null;
+      const tick = () => {
+        const d = document.body.dataset; const t = Number(d.t); const a = Number(d.alpha);
+        const wrapped = Math.atan2(Math.sin(a), Math.cos(a));
+        if (window.__last !== null && Math.abs(wrapped) < 0.2 && d.mode === 'balance') window.__held += t - window.__last; else if (Math.abs(wrapped) >= 0.2) window.__held = 0;
+        window.__last = t; requestAnimationFrame(tick);
+      }; tick();
+    });
+    await page.waitForFunction(() => window.__held > 2.0, null, { timeout: 120_000 });
+    const tBalanced = Date.now();
+    fs.writeFileSync(path.join(outDir, 'cartpole-learned-balanced.png'), await page.screenshot());
+    console.log(`        Cartpole: learned in ${Number(s.learnS).toFixed(1)} s (${s.trainStep} steps), balanced ${((tBalanced - tLearned) / 1000).toFixed(1)} s later; ${((tBalanced - t0) / 1000).toFixed(1)} s from the click`);
+    assert(problems.length === 0, problems.join('\n'));
     await page.close();
   }],
   ['the setup lives in the URL fragment, and a hostile fragment falls back to defaults with a message', async () => {
@@ -180,9 +210,10 @@ const tests = [
     await page.setInputFiles('#file-csv', csv);
     await page.waitForFunction(() => Number(document.body.dataset.imported) === 10000);
     await page.click('#tab-learn');
-    await page.fill('#inp-steps', '300');
+    await page.fill('#inp-steps', '3000');
     await page.click('#btn-train');
     await page.waitForFunction(() => document.body.dataset.trainDone, null, { timeout: 120_000 });
+    assert((await state(page)).trainGate === 'ready', `gate: ${await page.textContent('#txt-train')}`);
     await page.click('#tab-files');
     const [download] = await Promise.all([page.waitForEvent('download'), page.click('#btn-export-delan')]);
     const model = path.join(tmp, 'from-the-page.json');
