@@ -70,7 +70,8 @@ fn gate_accepts_the_analytic_model_and_rejects_it_with_its_kinetic_energy_scaled
         // The gate measures the scale it was given (independent truth: the factor itself).
         assert!((bad.energy_ratio - 1.04).abs() < 3e-3, "{system:?}: ratio {}", bad.energy_ratio);
         assert!(bad.message.starts_with("energy scale off by +"), "{system:?}: {}", bad.message);
-        let low = gate::assess(&ScaledKinetic { inner: truth, factor: 0.97 }, samples(&data), &GateThresholds::default());
+        let low =
+            gate::assess(&ScaledKinetic { inner: truth, factor: 0.97 }, samples(&data), &GateThresholds::default());
         assert_eq!(low.verdict, Verdict::EnergyScaleOff);
         assert!((low.energy_ratio - 0.97).abs() < 3e-3, "{system:?}: ratio {}", low.energy_ratio);
     }
@@ -128,7 +129,8 @@ fn learned_cartpole_model_passes_the_gate_and_swings_up() {
 }
 
 fn trainer_on(data: &Dataset<2>, recovery: RecoveryConfig) -> Trainer<f32, 2> {
-    let mut c = learning::train_config(System::Furuta, PlantConfig::ideal(System::Furuta).model.upright_energy_j(), 600, 5);
+    let mut c =
+        learning::train_config(System::Furuta, PlantConfig::ideal(System::Furuta).model.upright_energy_j(), 600, 5);
     c.batch_size = 128;
     c.architecture.hidden = vec![32, 32];
     c.recovery = recovery;
@@ -185,8 +187,9 @@ fn gate_accepts_the_true_model_on_realistic_data() {
     // must still pass (its forward nMSE there is the data's floor, not a model error).
     for system in [System::Furuta, System::Cartpole] {
         let plant = PlantConfig::realistic(system);
-        let raw = collect(&plant, ExplorationConfig { duration_s: 20.0, seed: 4, ..ExplorationConfig::for_system(system) })
-            .expect("exploration");
+        let raw =
+            collect(&plant, ExplorationConfig { duration_s: 20.0, seed: 4, ..ExplorationConfig::for_system(system) })
+                .expect("exploration");
         let data = learning::training_data(&raw, &plant.model.motor(), &Default::default()).expect("preparation");
         let r = gate::assess(&plant.model, &data.samples, &GateThresholds::default());
         assert_eq!(r.verdict, Verdict::Ready, "{system:?}: {}", r.message);

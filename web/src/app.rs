@@ -513,14 +513,13 @@ impl App {
                             let verdict = gate.as_ref().map_or(String::new(), |g| format!("\n{}", g.message));
                             set_text(
                                 &self.el.txt_train,
-                                &format!(
-                                    "trained {step} steps in {wall_s:.1} s{verdict}\nchoose “DeLaN” as the model",
-                                ),
+                                &format!("trained {step} steps in {wall_s:.1} s{verdict}\nchoose “DeLaN” as the model",),
                             );
                             self.set_training_buttons(false);
                             set_data("trainGate", if gate.is_some() { "ready" } else { "" });
                             set_data("trainDone", &format!("{wall_s:.2}"));
-                            self.learn_flow_finished(true, "");
+                            let why = gate.as_ref().map_or(String::new(), |g| g.message.clone());
+                            self.learn_flow_finished(true, &why);
                         }
                     }
                     Err(e) => {
@@ -587,7 +586,10 @@ impl App {
                     let _ = self.el.prog_learn.set_attribute("value", "1");
                     set_text(
                         &self.el.txt_learn,
-                        &format!("learned in {elapsed_s:.1} s — the controller now uses the DeLaN; watch it swing up"),
+                        &format!(
+                            "learned in {elapsed_s:.1} s — the controller now uses the DeLaN; watch it swing up{}",
+                            if why.is_empty() { String::new() } else { format!("\n{why}") }
+                        ),
                     );
                     set_data("learn", "done");
                     set_data("learnS", &format!("{elapsed_s:.2}"));

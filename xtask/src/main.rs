@@ -21,6 +21,7 @@ fn usage() -> &'static str {
     "usage: cargo xtask <command>\n\n\
      commands:\n  \
      serve [--port N]              build the lab and serve it at http://127.0.0.1:N (default 8080)\n  \
+     dist [--out DIR]              a static folder for any static host (default target/dist)\n  \
      test [--only S,..] [--skip S,..] [--list]\n                                run every check (the README's test command; .ci/run calls it)\n  \
      install                       install the pinned tools only\n  \
      bench [--quick]               every benchmark, beside the JAX anchor, into target/bench/summary.json\n  \
@@ -36,6 +37,7 @@ fn main() -> ExitCode {
     let rest = &args[1..];
     let result = match cmd.as_str() {
         "serve" => serve(rest),
+        "dist" => dist(rest),
         "test" => checks::run(rest),
         "install" => install(),
         "bench" => bench::run(rest),
@@ -88,6 +90,45 @@ fn serve(args: &[String]) -> Result<(), String> {
     } else {
         Err(format!("trunk serve exited with {status}"))
     }
+}
+
+/// `cargo xtask dist [--out DIR]`: a static folder any static host serves as it is (relative paths,
+/// no server logic): the release build with `--public-url ./`, plus a `README.txt` for the host.
+fn dist(args: &[String]) -> Result<(), String> {
+    let root = tools::workspace_root();
+    let mut out = root.join("target/dist");
+    let mut it = args.iter();
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--out" => out = std::path::PathBuf::from(it.next().ok_or("--out needs a folder")?),
+            other => return Err(format!("dist: unknown argument `{other}`")),
+        }
+    }
+    let mut tb = tools::Toolbox::new()?;
+    tb.ensure(&[tools::Need::WasmTarget, tools::Need::WasmBindgen, tools::Need::Trunk])?;
+    tb.report();
+    let status = tb
+        .command("trunk")
+        .args(["build", "--release", "--locked", "--public-url", "./", "--dist"])
+        .arg(&out)
+        .current_dir(&root)
+        .status()
+        .map_err(|e| format!("cannot run trunk: {e}"))?;
+    if !status.success() {
+        return Err(format!("trunk build exited with {status}"));
+    }
+    let readme = "DeLaN Lab, static build (cargo xtask dist).\n\n\
+        Copy this folder as it is to any static web host (a university web server, GitHub Pages, an S3 bucket):\n\
+        every path is relative and there is no server logic. Serve the .wasm files as application/wasm\n\
+        (every current web server does). Training runs in one Web Worker; no special headers are needed.\n\
+        To try it locally: python3 -m http.server -d . 8080, then open http://127.0.0.1:8080/\n";
+    std::fs::write(out.join("README.txt"), readme).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut bytes = 0u64;
+    for e in std::fs::read_dir(&out).map_err(|e| e.to_string())?.flatten() {
+        bytes += e.metadata().map(|m| m.len()).unwrap_or(0);
+    }
+    println!("==> {} ({:.1} MB): copy it to any static host", out.display(), bytes as f64 / 1e6);
+    Ok(())
 }
 
 /// `lab-native table1 --out-dir target/table1` in release, then the PNGs and the markdown tables

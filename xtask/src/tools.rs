@@ -112,6 +112,25 @@ impl Toolbox {
         Ok(())
     }
 
+    /// Install a crate's binaries: a prebuilt release through `cargo binstall` when the user has it
+    /// (seconds, where the machine can reach the release downloads), else `cargo install` from source.
+    fn cargo_tool(&mut self, what: &str, krate: &str, version: &str, locked: bool) -> Result<(), String> {
+        if self.output_of("cargo-binstall", &["-V"]).is_some() {
+            let spec = format!("{krate}@{version}");
+            let args = ["binstall", "--no-confirm", "--force", "--disable-strategies", "compile", spec.as_str()];
+            match self.run_install(&format!("{what}, prebuilt (cargo binstall)"), "cargo", &args, None) {
+                Ok(()) => return Ok(()),
+                Err(e) => println!("    {e}; building from source instead"),
+            }
+        }
+        let mut args = vec!["install"];
+        if locked {
+            args.push("--locked");
+        }
+        args.extend(["--force", krate, "--version", version]);
+        self.run_install(&format!("{what}, from source"), "cargo", &args, None)
+    }
+
     fn has_version(&self, program: &str, version: &str) -> bool {
         self.output_of(program, &["--version"]).is_some_and(|s| s.split_whitespace().any(|w| w == version))
     }
@@ -162,11 +181,11 @@ impl Toolbox {
                     println!("    ok: wasm-bindgen-cli {WASM_BINDGEN_VERSION}");
                 } else {
                     // Not --locked: the CLI's own lock file pins a crate version the registry no longer has.
-                    self.run_install(
-                        &format!("wasm-bindgen-cli {WASM_BINDGEN_VERSION} (about 4 min)"),
-                        "cargo",
-                        &["install", "--force", "wasm-bindgen-cli", "--version", WASM_BINDGEN_VERSION],
-                        None,
+                    self.cargo_tool(
+                        &format!("wasm-bindgen-cli {WASM_BINDGEN_VERSION} (about 4 min from source)"),
+                        "wasm-bindgen-cli",
+                        WASM_BINDGEN_VERSION,
+                        false,
                     )?;
                 }
             }
@@ -174,11 +193,11 @@ impl Toolbox {
                 if self.has_version("wasm-pack", WASM_PACK_VERSION) {
                     println!("    ok: wasm-pack {WASM_PACK_VERSION}");
                 } else {
-                    self.run_install(
-                        &format!("wasm-pack {WASM_PACK_VERSION} (about 3 min)"),
-                        "cargo",
-                        &["install", "--locked", "--force", "wasm-pack", "--version", WASM_PACK_VERSION],
-                        None,
+                    self.cargo_tool(
+                        &format!("wasm-pack {WASM_PACK_VERSION} (about 3 min from source)"),
+                        "wasm-pack",
+                        WASM_PACK_VERSION,
+                        true,
                     )?;
                 }
             }
@@ -186,11 +205,11 @@ impl Toolbox {
                 if self.has_version("trunk", TRUNK_VERSION) {
                     println!("    ok: trunk {TRUNK_VERSION}");
                 } else {
-                    self.run_install(
-                        &format!("trunk {TRUNK_VERSION} (about 10 min)"),
-                        "cargo",
-                        &["install", "--locked", "--force", "trunk", "--version", TRUNK_VERSION],
-                        None,
+                    self.cargo_tool(
+                        &format!("trunk {TRUNK_VERSION} (about 10 min from source)"),
+                        "trunk",
+                        TRUNK_VERSION,
+                        true,
                     )?;
                 }
             }

@@ -665,7 +665,15 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         let l2 = super::grad::add_weight_decay(&self.net, self.weights.weight_decay, grad);
         let terms = LossTerms::from_sums(&sums, &self.weights, l2);
         let finite = grad.iter().all(|g| g.is_finite());
-        if !guard_allows(&mut self.guard, &self.config.recovery, &mut self.net, &mut self.adam, self.step, terms.total, finite) {
+        if !guard_allows(
+            &mut self.guard,
+            &self.config.recovery,
+            &mut self.net,
+            &mut self.adam,
+            self.step,
+            terms.total,
+            finite,
+        ) {
             // Restored a snapshot (or gave up): this step's gradient belongs to the diverged weights.
         } else if finite {
             adam_update(&mut self.adam, &self.config.optimizer, lr, grad, &mut self.net.params);
@@ -678,7 +686,6 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         self.samples_seen += 2 * npairs as u64;
         terms
     }
-
 
     /// The loss terms on the whole training (`test = false`) or test set, every sample once.
     pub fn evaluate(&self, test: bool) -> LossTerms {

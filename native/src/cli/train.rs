@@ -4,12 +4,12 @@ use super::delan_io::{read_config, read_dataset, read_text, system_of, write_tex
 use crate::error::{CliError, CliResult};
 use crate::threads::Threads;
 use lab_core::delan::config::TrainConfig;
-use lab_core::delan::gate::{self, GateReport, GateThresholds};
-use lab_core::eval::learning::LearnSettings;
 use lab_core::delan::file::TrainingInfo;
+use lab_core::delan::gate::{self, GateReport, GateThresholds};
 use lab_core::delan::loss::LossTerms;
 use lab_core::delan::metrics;
 use lab_core::delan::train::{Checkpoint, Trainer};
+use lab_core::eval::learning::LearnSettings;
 use std::path::PathBuf;
 use std::time::Instant;
 

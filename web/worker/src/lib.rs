@@ -12,11 +12,11 @@ pub mod protocol;
 #[cfg(target_arch = "wasm32")]
 mod worker {
     use super::protocol::{self, Losses, Request, Response};
+    use lab_core::dataset::Sample;
     use lab_core::delan::config::TrainConfig;
     use lab_core::delan::file::TrainingInfo;
-    use lab_core::delan::loss::LossTerms;
-    use lab_core::dataset::Sample;
     use lab_core::delan::gate::{self, GateReport, GateThresholds};
+    use lab_core::delan::loss::LossTerms;
     use lab_core::delan::train::{Serial, Trainer};
     use lab_core::eval::learning::{self, LearnSettings};
     use lab_core::plant::System;
