@@ -195,3 +195,33 @@ fn gate_accepts_the_true_model_on_realistic_data() {
         assert_eq!(r.verdict, Verdict::Ready, "{system:?}: {}", r.message);
     }
 }
+
+#[test]
+fn replicas_train_bit_identically_to_one_sharded_trainer() {
+    let (_, data) = exploration(System::Furuta, 6.0, 8);
+    let recovery = RecoveryConfig::default();
+    let mut one = trainer_on(&data, recovery);
+    let mut a = trainer_on(&data, recovery);
+    let mut b = trainer_on(&data, recovery);
+    let p = one.run(40, &mut Serial { shards: 2 });
+    let mut last = None;
+    for _ in 0..40 {
+        // Two replicas, each computing its shard and receiving the other's, as the page's workers do.
+        let n = a.replica_begin(2);
+        assert_eq!(b.replica_begin(2), n);
+        let (ga, sa) = a.replica_shard(0, n);
+        let ga = ga.to_vec();
+        let (gb, sb) = b.replica_shard(1, n);
+        let gb = gb.to_vec();
+        a.replica_receive(1, &gb, sb).unwrap();
+        b.replica_receive(0, &ga, sa).unwrap();
+        let pa = a.replica_finish(n);
+        let pb = b.replica_finish(n);
+        assert_eq!(pa.last, pb.last);
+        last = Some(pa);
+    }
+    assert_eq!(a.net().params(), b.net().params(), "replicas stay identical");
+    assert_eq!(a.net().params(), one.net().params(), "and equal one trainer with two shards");
+    assert_eq!(last.unwrap().last, p.last);
+    assert!(a.replica_receive(1, &[0.0; 3], Default::default()).is_err(), "a wrong-length gradient is an error");
+}

@@ -494,7 +494,10 @@ impl App {
                     self.training.paused = false;
                     set_text(
                         &self.el.txt_train,
-                        &format!("trained {step} steps in {wall_s:.1} s — not installed: {}", g.message),
+                        &format!(
+                            "{}\ntrained {step} steps in {wall_s:.1} s — not installed: {}",
+                            self.training.status, g.message
+                        ),
                     );
                     self.set_training_buttons(false);
                     set_data("trainGate", "rejected");
@@ -513,7 +516,10 @@ impl App {
                             let verdict = gate.as_ref().map_or(String::new(), |g| format!("\n{}", g.message));
                             set_text(
                                 &self.el.txt_train,
-                                &format!("trained {step} steps in {wall_s:.1} s{verdict}\nchoose “DeLaN” as the model",),
+                                &format!(
+                                    "{}\ntrained {step} steps in {wall_s:.1} s{verdict}\nchoose “DeLaN” as the model",
+                                    self.training.status
+                                ),
                             );
                             self.set_training_buttons(false);
                             set_data("trainGate", if gate.is_some() { "ready" } else { "" });

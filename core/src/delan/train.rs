@@ -624,35 +624,33 @@ impl<R: Real, const N: usize> Trainer<R, N> {
     }
 
     fn one_step<E: Executor>(&mut self, exec: &mut E) -> LossTerms {
-        let lr = self.learning_rate();
         self.next_batch();
         let shards = exec.shards().clamp(1, self.batch.len());
-        if self.outputs.len() < shards {
-            self.outputs.resize_with(shards, ShardOutput::default);
-        }
+        self.ensure_outputs(shards);
         let isa = kernels::current();
-        let npairs = self.batch.len();
-        let per = npairs.div_ceil(shards);
         {
             let mut jobs: Vec<(ShardInput<'_, R, N>, &mut ShardOutput<R>)> = Vec::with_capacity(shards);
+            let npairs = self.batch.len();
+            let per = npairs.div_ceil(shards);
             for (s, out) in self.outputs.iter_mut().take(shards).enumerate() {
-                let lo = (s * per).min(npairs);
-                let hi = ((s + 1) * per).min(npairs);
-                let inp = ShardInput {
-                    net: &self.net,
-                    data: &self.train,
-                    pairs: &self.batch[lo..hi],
-                    weights: &self.weights,
-                    batch_samples: 2 * npairs,
-                    batch_pairs: npairs,
-                    frozen_targets: None,
-                    want_grad: true,
-                    isa,
-                };
+                let inp = shard_input(&self.net, &self.train, &self.batch, &self.weights, s, per, isa);
                 jobs.push((inp, out));
             }
             exec.execute(&mut jobs);
         }
+        self.finish_step(shards)
+    }
+
+    fn ensure_outputs(&mut self, shards: usize) {
+        if self.outputs.len() < shards {
+            self.outputs.resize_with(shards, ShardOutput::default);
+        }
+    }
+
+    /// Sum the first `shards` outputs in shard order, run the guard and Adam, count the step.
+    fn finish_step(&mut self, shards: usize) -> LossTerms {
+        let lr = self.learning_rate();
+        let npairs = self.batch.len();
         let (first, rest) = self.outputs.split_at_mut(1);
         let grad = &mut first[0].grad;
         let mut sums = first[0].sums;
@@ -685,6 +683,62 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         self.step += 1;
         self.samples_seen += 2 * npairs as u64;
         terms
+    }
+
+    // ---- data-parallel replicas ---------------------------------------------------------------
+    //
+    // Replicas are trainers built from the same configuration and data (so with identical weights,
+    // moments and batch order) in separate workers. Each step every replica computes one shard of the
+    // same batch, the replicas exchange their shards' gradients and loss sums, and each finishes the
+    // step with all of them in shard order: the sums, and so the updates, are bit-identical on every
+    // replica, and equal to one trainer's with `Serial { shards }` (test `replicas_train_bit_identically_to_one_sharded_trainer`).
+
+    /// Replica step, part 1: draw the next batch. Returns the number of shards it can be cut into
+    /// (`shards`, fewer only for a tiny batch).
+    pub fn replica_begin(&mut self, shards: usize) -> usize {
+        self.next_batch();
+        let shards = shards.clamp(1, self.batch.len());
+        self.ensure_outputs(shards);
+        shards
+    }
+
+    /// Replica step, part 2: compute shard `s` of `shards` of the current batch; returns its gradient
+    /// and loss sums (to send to the other replicas).
+    pub fn replica_shard(&mut self, s: usize, shards: usize) -> (&[R], LossSums) {
+        let isa = kernels::current();
+        let per = self.batch.len().div_ceil(shards);
+        let inp = shard_input(&self.net, &self.train, &self.batch, &self.weights, s, per, isa);
+        shard_gradient(&inp, &mut self.outputs[s]);
+        (&self.outputs[s].grad, self.outputs[s].sums)
+    }
+
+    /// Replica step, part 2′: store another replica's shard `s` (its gradient and loss sums).
+    pub fn replica_receive(&mut self, s: usize, grad: &[R], sums: LossSums) -> Result<(), DelanError> {
+        let len = self.net.layout().len;
+        if grad.len() != len || s >= self.outputs.len() {
+            return Err(DelanError::new("replica", format!("shard {s}: expected {len} gradient values, got {}", grad.len())));
+        }
+        let out = &mut self.outputs[s];
+        out.grad.clear();
+        out.grad.extend_from_slice(grad);
+        out.sums = sums;
+        Ok(())
+    }
+
+    /// Replica step, part 3: with every shard computed or received, update (module docs).
+    pub fn replica_finish(&mut self, shards: usize) -> Progress {
+        let last = self.finish_step(shards);
+        Progress {
+            step: self.step,
+            epoch: self.epoch,
+            samples_seen: self.samples_seen,
+            learning_rate: self.learning_rate(),
+            loss: last,
+            last,
+            skipped: self.skipped,
+            recoveries: self.guard.recoveries,
+            diverged: self.guard.diverged,
+        }
     }
 
     /// The loss terms on the whole training (`test = false`) or test set, every sample once.
@@ -767,6 +821,32 @@ fn guard_allows<R: Real, const N: usize>(
         }
     }
     true
+}
+
+/// The input of shard `s` (pairs `s·per .. (s+1)·per` of `batch`).
+fn shard_input<'a, R: Real, const N: usize>(
+    net: &'a Delan<R, N>,
+    data: &'a TrainSet<R, N>,
+    batch: &'a [u32],
+    weights: &'a LossWeights,
+    s: usize,
+    per: usize,
+    isa: kernels::Isa,
+) -> ShardInput<'a, R, N> {
+    let npairs = batch.len();
+    let lo = (s * per).min(npairs);
+    let hi = ((s + 1) * per).min(npairs);
+    ShardInput {
+        net,
+        data,
+        pairs: &batch[lo..hi],
+        weights,
+        batch_samples: 2 * npairs,
+        batch_pairs: npairs,
+        frozen_targets: None,
+        want_grad: true,
+        isa,
+    }
 }
 
 /// Loss sums of `net` on the given (non-overlapping) pairs of `set`, in chunks, without gradient.
