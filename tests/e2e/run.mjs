@@ -101,6 +101,8 @@ const tests = [
     const n = Number((await state(page)).dataset);
     assert(n === 15000, `recorded ${n} samples for 30 s`);
     await page.fill('#inp-steps', '3000');
+    // Two data-parallel replicas (the worker pair swaps shard gradients every step).
+    await page.selectOption('#sel-workers', '2');
     await page.click('#btn-train');
     // Progress arrives while training runs, and the simulation keeps animating meanwhile.
     await page.waitForFunction(() => Number(document.body.dataset.trainStep) > 0, null, { timeout: 60_000 });
@@ -112,6 +114,7 @@ const tests = [
     assert(/inverse/.test(loss), `training status shows the loss terms: ${loss}`);
     console.log(`        trained ${s1.trainStep} steps in ${Number(s1.trainDone).toFixed(1)} s (${s1.trainStepsPerS} steps/s in the last chunk; stops once the gate accepts)`);
     assert(s1.trainGate === 'ready', `the quality gate's verdict: ${s1.trainGate} (${loss})`);
+    assert(s1.trainWorkers === '2', `trained in ${s1.trainWorkers} workers`);
     assert(/ready for swing-up/.test(loss), `the page says the model is ready: ${loss}`);
     assert(s1.models.includes('delan'), `models available: ${s1.models}`);
     await page.selectOption('#sel-model', 'delan');

@@ -149,6 +149,8 @@ pub struct Training {
     pub status: String,
     /// The system being trained.
     pub system: Option<System>,
+    /// The second replica of data-parallel training (its errors are shown; the leader reports).
+    pub helper: Option<WorkerClient>,
 }
 
 /// The one-click "Learn" flow: record, train, install and swing up.
@@ -380,7 +382,11 @@ impl App {
     }
 
     fn handle_workers(&mut self) {
-        let responses: Vec<Response> = self.training.worker.as_ref().map(WorkerClient::drain).unwrap_or_default();
+        let mut responses: Vec<Response> = self.training.worker.as_ref().map(WorkerClient::drain).unwrap_or_default();
+        if let Some(h) = &self.training.helper {
+            // The second replica only reports failures; the leader reports everything else.
+            responses.extend(h.drain().into_iter().filter(|r| matches!(r, Response::Error { .. })));
+        }
         for r in responses {
             self.on_training(r);
         }
@@ -491,6 +497,7 @@ impl App {
                 if let Some(g) = gate.as_ref().filter(|g| !g.is_ready()) {
                     // The quality gate rejected the final model: never swap it in.
                     self.training.worker = None;
+                    self.training.helper = None;
                     self.training.paused = false;
                     set_text(
                         &self.el.txt_train,
@@ -512,6 +519,7 @@ impl App {
                         self.refresh_model_options();
                         if done {
                             self.training.worker = None;
+                            self.training.helper = None;
                             self.training.paused = false;
                             let verdict = gate.as_ref().map_or(String::new(), |g| format!("\n{}", g.message));
                             set_text(
@@ -532,6 +540,7 @@ impl App {
                         set_text(&self.el.txt_train, &format!("the trained model could not be used: {e}"));
                         if done {
                             self.training.worker = None;
+                            self.training.helper = None;
                             self.set_training_buttons(false);
                             self.learn_flow_finished(false, &e.to_string());
                         }
@@ -541,6 +550,7 @@ impl App {
             Response::Error { message } => {
                 set_text(&self.el.txt_train, &format!("training stopped: {message}"));
                 self.training.worker = None;
+                self.training.helper = None;
                 self.set_training_buttons(false);
                 set_data("trainError", &message);
                 self.learn_flow_finished(false, &message);
@@ -629,18 +639,44 @@ impl App {
     /// Start training a DeLaN on the current data set in a worker.
     pub fn start_training(&mut self, settings_json: &str) -> Result<(), String> {
         let data = self.lab.training_dataset().ok_or("record or import a data set first")?;
-        let worker = WorkerClient::spawn()?;
         let system = self.lab.setup().system;
-        worker.send(
-            &Request::Train { system: system.id().into(), config: settings_json.into() },
-            Some(worker_protocol::rows_from_dataset(&data)),
-        )?;
+        let rows = worker_protocol::rows_from_dataset(&data);
+        let want_two = crate::wiring::train_workers() >= 2;
+        let worker = WorkerClient::spawn()?;
+        let mut helper = None;
+        let mut replicas = 1;
+        if want_two {
+            // Two replicas, one per core, swapping shard gradients over a MessageChannel; one worker
+            // where a second cannot be had.
+            match (web_sys::MessageChannel::new(), WorkerClient::spawn()) {
+                (Ok(channel), Ok(second)) => {
+                    let request = |index| Request::Train {
+                        system: system.id().into(),
+                        config: settings_json.into(),
+                        replica: Some(worker_protocol::Replica { index, count: 2 }),
+                    };
+                    worker.send_with_port(&request(0), rows.clone(), &channel.port1())?;
+                    second.send_with_port(&request(1), rows.clone(), &channel.port2())?;
+                    helper = Some(second);
+                    replicas = 2;
+                }
+                _ => web_sys::console::warn_1(&"two-worker training unavailable; training in one worker".into()),
+            }
+        }
+        if helper.is_none() {
+            worker.send(
+                &Request::Train { system: system.id().into(), config: settings_json.into(), replica: None },
+                Some(rows),
+            )?;
+        }
+        set_data("trainWorkers", &replicas.to_string());
         self.training = Training {
             worker: Some(worker),
             paused: false,
             losses: Vec::new(),
             status: String::new(),
             system: Some(system),
+            helper,
         };
         set_text(&self.el.txt_train, "starting the worker…");
         self.set_training_buttons(true);

@@ -284,6 +284,26 @@ fn select_tab(name: &str) {
     }
 }
 
+/// Workers the Learn pane asks for (`sel-workers`): 2 = two data-parallel replicas, 1 = one worker,
+/// `auto` = two where the device has at least three cores (one stays free for the page's own thread,
+/// which simulates and renders), else one. Measured on the project's 2-core machine in headless
+/// Chromium (software rendering on the main thread): two replicas trained no faster than one
+/// (BENCHMARKS.md, "The browser lab").
+pub(crate) fn train_workers() -> u32 {
+    match select_value("sel-workers").as_str() {
+        "1" => 1,
+        "2" => 2,
+        _ => {
+            let cores = web_sys::window().map_or(1.0, |w| w.navigator().hardware_concurrency());
+            if cores >= 3.0 {
+                2
+            } else {
+                1
+            }
+        }
+    }
+}
+
 /// The training settings of the Learn pane as a partial configuration (JSON).
 pub(crate) fn train_settings_json() -> String {
     let width: usize = select_value("sel-width").parse().unwrap_or(64);

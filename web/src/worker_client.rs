@@ -58,6 +58,19 @@ impl WorkerClient {
         }
     }
 
+    /// Send a request with a `data` array and a `port` (a `MessagePort`, both transferred): the
+    /// message is `{request, data, port}`.
+    pub fn send_with_port(&self, request: &Request, data: Vec<f64>, port: &web_sys::MessagePort) -> Result<(), String> {
+        let req = serde_wasm_bindgen::to_value(request).map_err(|e| format!("cannot encode the request: {e}"))?;
+        let msg = js_sys::Object::new();
+        let arr = js_sys::Float64Array::from(data.as_slice());
+        for (k, v) in [("request", &req), ("data", &JsValue::from(&arr)), ("port", &JsValue::from(port))] {
+            js_sys::Reflect::set(&msg, &JsValue::from_str(k), v).map_err(|_| "cannot build the message")?;
+        }
+        let transfer = js_sys::Array::of2(&arr.buffer(), port);
+        self.worker.post_message_with_transfer(&msg, &transfer).map_err(|e| format!("cannot post: {e:?}"))
+    }
+
     /// Take the responses received since the last call.
     pub fn drain(&self) -> Vec<Response> {
         self.inbox.borrow_mut().drain(..).collect()
@@ -71,6 +84,9 @@ impl WorkerClient {
 
 impl Drop for WorkerClient {
     fn drop(&mut self) {
+        // Events already queued must not reach the closures dropped with this client.
+        self.worker.set_onmessage(None);
+        self.worker.set_onerror(None);
         self.worker.terminate();
     }
 }

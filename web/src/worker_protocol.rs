@@ -20,6 +20,10 @@ pub enum Request {
         system: String,
         /// The training configuration as JSON (`delan::config::TrainConfig`).
         config: String,
+        /// Data-parallel training: this worker is replica `index` of `count`, and the message carries
+        /// a `port` (a `MessagePort`) to the other replica. `None`: train alone.
+        #[serde(default)]
+        replica: Option<Replica>,
     },
     /// Fit SysID to the samples in `data`.
     FitSysid {
@@ -61,6 +65,22 @@ pub enum Request {
         /// Model files (SysID, DeLaN) to install besides the analytic model.
         models: Vec<String>,
     },
+}
+
+/// A worker's place among the data-parallel replicas (two workers, one per core).
+///
+/// Both replicas build the same trainer from the same data and seed; each step each computes one
+/// shard of the same batch, they swap shard gradients over their `MessagePort` (`{kind: "step",
+/// grad: Float32Array, sums: Float64Array}`), and both apply the same update. Replica 0 leads: it
+/// talks to the page, judges the model, and forwards control changes (learning rate, loss weights)
+/// in its step messages so both apply them after the same step; it ends training with `{kind:
+/// "stop"}`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Replica {
+    /// This worker's replica (0 leads).
+    pub index: u32,
+    /// Replicas in all (2).
+    pub count: u32,
 }
 
 /// The loss terms the worker reports.

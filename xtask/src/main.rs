@@ -120,7 +120,8 @@ fn dist(args: &[String]) -> Result<(), String> {
     let readme = "DeLaN Lab, static build (cargo xtask dist).\n\n\
         Copy this folder as it is to any static web host (a university web server, GitHub Pages, an S3 bucket):\n\
         every path is relative and there is no server logic. Serve the .wasm files as application/wasm\n\
-        (every current web server does). Training runs in one Web Worker; no special headers are needed.\n\
+        (every current web server does). Training runs in two Web Workers that exchange gradients by\n\
+        messages: no special headers (COOP/COEP) are needed.\n\
         To try it locally: python3 -m http.server -d . 8080, then open http://127.0.0.1:8080/\n";
     std::fs::write(out.join("README.txt"), readme).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut bytes = 0u64;

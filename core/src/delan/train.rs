@@ -716,7 +716,10 @@ impl<R: Real, const N: usize> Trainer<R, N> {
     pub fn replica_receive(&mut self, s: usize, grad: &[R], sums: LossSums) -> Result<(), DelanError> {
         let len = self.net.layout().len;
         if grad.len() != len || s >= self.outputs.len() {
-            return Err(DelanError::new("replica", format!("shard {s}: expected {len} gradient values, got {}", grad.len())));
+            return Err(DelanError::new(
+                "replica",
+                format!("shard {s}: expected {len} gradient values, got {}", grad.len()),
+            ));
         }
         let out = &mut self.outputs[s];
         out.grad.clear();

@@ -120,9 +120,24 @@ pub fn prepare_or_keep(data: &Dataset<2>, motor: &crate::plant::MotorModel) -> (
     (data.clone(), false)
 }
 
-/// The held-out samples of a trainer's split of `data` (what the gate judges on).
+/// Most held-out samples the gate judges on: a longer held-out set is thinned evenly. At 500 Hz
+/// neighbouring samples carry nearly the same information, and a check on 12 000 samples took about
+/// a third of the page's training time (three checks of ≈ 0.5 s in wasm).
+pub const GATE_MAX_SAMPLES: usize = 3_000;
+
+/// The held-out samples of a trainer's split of `data` that the gate judges on (at most
+/// [`GATE_MAX_SAMPLES`], evenly thinned).
 pub fn held_out<R: crate::delan::Real>(trainer: &Trainer<R, 2>, data: &Dataset<2>) -> Vec<crate::dataset::Sample<2>> {
-    Split::samples(data, &trainer.split().test)
+    thin(Split::samples(data, &trainer.split().test))
+}
+
+/// Every `⌈n / GATE_MAX_SAMPLES⌉`-th sample.
+pub fn thin(samples: Vec<crate::dataset::Sample<2>>) -> Vec<crate::dataset::Sample<2>> {
+    let stride = samples.len().div_ceil(GATE_MAX_SAMPLES).max(1);
+    if stride == 1 {
+        return samples;
+    }
+    samples.into_iter().step_by(stride).collect()
 }
 
 /// Settings of one pass of the learning loop.

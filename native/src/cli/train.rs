@@ -155,7 +155,7 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
     let mut done = 0;
     let mut test_msg = String::new();
     let held_out = match &test {
-        Some(t) => t.samples.clone(),
+        Some(t) => lab_core::eval::learning::thin(t.samples.clone()),
         None => lab_core::eval::learning::held_out(&trainer, &data),
     };
     let thresholds = GateThresholds::default();

@@ -26,8 +26,58 @@ mod worker {
     use wasm_bindgen::JsCast;
     use web_sys::{DedicatedWorkerGlobalScope, MessageEvent};
 
+    /// The other replica, for data-parallel training (`protocol::Replica`).
+    struct Peer {
+        port: web_sys::MessagePort,
+        index: usize,
+        count: usize,
+        inbox: Rc<RefCell<PeerInbox>>,
+        _on_message: Closure<dyn FnMut(MessageEvent)>,
+    }
+
+    impl Drop for Peer {
+        fn drop(&mut self) {
+            // The other replica may still send (its next step): no handler may outlive its closure.
+            self.port.set_onmessage(None);
+            self.port.close();
+        }
+    }
+
+    /// Messages from the other replica, and the wake-up of a step waiting for one.
+    #[derive(Default)]
+    struct PeerInbox {
+        queue: std::collections::VecDeque<JsValue>,
+        wake: Option<js_sys::Function>,
+    }
+
+    /// A control change the leader forwards, applied by both replicas after the same step.
+    #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+    struct Control {
+        learning_rate: Option<f64>,
+        loss_weights: Option<lab_core::delan::config::LossWeights>,
+    }
+
+    impl Control {
+        fn is_empty(&self) -> bool {
+            self.learning_rate.is_none() && self.loss_weights.is_none()
+        }
+        fn apply(self, t: &mut Trainer<f32, 2>) -> Result<(), String> {
+            if let Some(lr) = self.learning_rate {
+                t.set_learning_rate(lr).map_err(|e| e.to_string())?;
+            }
+            if let Some(w) = self.loss_weights {
+                t.set_loss_weights(w).map_err(|e| e.to_string())?;
+            }
+            Ok(())
+        }
+    }
+
     struct Job {
         trainer: Trainer<f32, 2>,
+        /// The other replica (data-parallel training), or `None` when training alone.
+        peer: Option<Peer>,
+        /// Control changes not yet forwarded (leader) or not yet applied (both).
+        pending: Control,
         /// The held-out samples the quality gate judges on.
         held_out: Vec<Sample<2>>,
         /// The gate's last verdict.
@@ -182,6 +232,190 @@ mod worker {
         }
     }
 
+    /// The next message from the other replica (waits without polling: the port's handler wakes it).
+    async fn next_peer_message(inbox: &Rc<RefCell<PeerInbox>>) -> JsValue {
+        loop {
+            if let Some(m) = inbox.borrow_mut().queue.pop_front() {
+                return m;
+            }
+            let q = Rc::clone(inbox);
+            let p = js_sys::Promise::new(&mut |resolve, _| {
+                q.borrow_mut().wake = Some(resolve);
+            });
+            let _ = wasm_bindgen_futures::JsFuture::from(p).await;
+        }
+    }
+
+    fn field(obj: &JsValue, name: &str) -> JsValue {
+        js_sys::Reflect::get(obj, &JsValue::from_str(name)).unwrap_or(JsValue::UNDEFINED)
+    }
+
+    fn post_to_peer(peer: &Peer, msg: &js_sys::Object, transfer: &js_sys::Array) {
+        if let Err(e) = peer.port.post_message_with_transferable(msg, transfer) {
+            error(format!("replica {}: cannot reach the other replica: {e:?}", peer.index));
+        }
+    }
+
+    fn stop_message() -> js_sys::Object {
+        let m = js_sys::Object::new();
+        let _ = js_sys::Reflect::set(&m, &JsValue::from_str("kind"), &JsValue::from_str("stop"));
+        m
+    }
+
+    /// Data-parallel training (`protocol::Replica`): one step at a time, swapping shard gradients.
+    async fn replica_loop(state: Rc<RefCell<State>>, generation: u64) {
+        let mut window = (js_sys::Date::now(), 0u64);
+        loop {
+            // Step boundary. The leader honours snapshot, stop and pause; the other replica follows.
+            let (inbox, leader, wait) = {
+                let mut st = state.borrow_mut();
+                let Some(job) = st.job.as_mut().filter(|j| j.generation == generation) else { return };
+                let Some(peer) = job.peer.as_ref() else { return };
+                let leader = peer.index == 0;
+                let inbox = Rc::clone(&peer.inbox);
+                if leader {
+                    if job.snapshot {
+                        job.snapshot = false;
+                        send(&model_response(job, false));
+                    }
+                    if job.stop || job.trainer.steps_done() >= job.steps {
+                        post_to_peer(peer, &stop_message(), &js_sys::Array::new());
+                        if !job.gate.as_ref().is_some_and(GateReport::is_ready) {
+                            judge(job);
+                        }
+                        send(&model_response(job, true));
+                        st.job = None;
+                        return;
+                    }
+                }
+                (inbox, leader, leader && job.paused)
+            };
+            if wait {
+                sleep_ms(100).await;
+                continue;
+            }
+            // This replica's shard of the batch, sent to the other.
+            let t0 = js_sys::Date::now();
+            let (shards, forwarded) = {
+                let mut st = state.borrow_mut();
+                let Some(job) = st.job.as_mut().filter(|j| j.generation == generation) else { return };
+                let Some(peer) = job.peer.as_ref() else { return };
+                let (index, count) = (peer.index, peer.count);
+                let shards = job.trainer.replica_begin(count);
+                let (grad, sums) = job.trainer.replica_shard(index.min(shards - 1), shards);
+                let g = js_sys::Float32Array::from(grad);
+                let sm = js_sys::Float64Array::from(
+                    &[
+                        sums.inverse,
+                        sums.forward,
+                        sums.energy_conservation,
+                        sums.energy_coherence,
+                        sums.samples as f64,
+                        sums.pairs as f64,
+                    ][..],
+                );
+                let m = js_sys::Object::new();
+                let _ = js_sys::Reflect::set(&m, &JsValue::from_str("kind"), &JsValue::from_str("step"));
+                let _ = js_sys::Reflect::set(&m, &JsValue::from_str("grad"), &g);
+                let _ = js_sys::Reflect::set(&m, &JsValue::from_str("sums"), &sm);
+                let mut forwarded = Control::default();
+                if leader && !job.pending.is_empty() {
+                    forwarded = std::mem::take(&mut job.pending);
+                    if let Ok(c) = serde_wasm_bindgen::to_value(&forwarded) {
+                        let _ = js_sys::Reflect::set(&m, &JsValue::from_str("control"), &c);
+                    }
+                }
+                let peer = job.peer.as_ref().expect("checked above");
+                post_to_peer(peer, &m, &js_sys::Array::of2(&g.buffer(), &sm.buffer()));
+                (shards, forwarded)
+            };
+            let reply = next_peer_message(&inbox).await;
+            let yield_now = {
+                let mut st = state.borrow_mut();
+                let Some(job) = st.job.as_mut().filter(|j| j.generation == generation) else { return };
+                if field(&reply, "kind").as_string().as_deref() != Some("step") {
+                    // The leader ended the run (or the other replica went away): this replica is done.
+                    st.job = None;
+                    return;
+                }
+                let grad: Vec<f32> =
+                    field(&reply, "grad").dyn_into::<js_sys::Float32Array>().map(|a| a.to_vec()).unwrap_or_default();
+                let sums: Vec<f64> =
+                    field(&reply, "sums").dyn_into::<js_sys::Float64Array>().map(|a| a.to_vec()).unwrap_or_default();
+                let control = if leader {
+                    forwarded
+                } else {
+                    serde_wasm_bindgen::from_value::<Control>(field(&reply, "control")).unwrap_or_default()
+                };
+                let other = if leader { 1 } else { 0 };
+                let sums = lab_core::delan::loss::LossSums {
+                    inverse: sums.first().copied().unwrap_or(f64::NAN),
+                    forward: sums.get(1).copied().unwrap_or(f64::NAN),
+                    energy_conservation: sums.get(2).copied().unwrap_or(f64::NAN),
+                    energy_coherence: sums.get(3).copied().unwrap_or(f64::NAN),
+                    samples: sums.get(4).copied().unwrap_or(0.0) as u64,
+                    pairs: sums.get(5).copied().unwrap_or(0.0) as u64,
+                };
+                if shards > 1 {
+                    if let Err(e) = job.trainer.replica_receive(other.min(shards - 1), &grad, sums) {
+                        error(format!("replica: {e}"));
+                        st.job = None;
+                        return;
+                    }
+                }
+                let p = job.trainer.replica_finish(shards);
+                if let Err(e) = control.apply(&mut job.trainer) {
+                    error(format!("training settings: {e}"));
+                }
+                job.wall_s += (js_sys::Date::now() - t0) / 1000.0;
+                if !leader {
+                    false
+                } else {
+                    let every = LearnSettings::default().check_every.max(1);
+                    if job.trainer.steps_done() % every == 0 && judge(job).is_ready() {
+                        job.stop = true;
+                    }
+                    if p.diverged {
+                        if let Some(peer) = job.peer.as_ref() {
+                            post_to_peer(peer, &stop_message(), &js_sys::Array::new());
+                        }
+                        error(format!(
+                    "training diverged at step {} after {} recoveries; lower the learning rate or the energy weights",
+                    p.step, p.recoveries
+                ));
+                        st.job = None;
+                        return;
+                    }
+                    window.1 += 1;
+                    let now = js_sys::Date::now();
+                    if now - window.0 >= 100.0 || job.stop {
+                        let dt = ((now - window.0) / 1000.0).max(1e-6);
+                        let steps_per_s = window.1 as f64 / dt;
+                        send(&Response::Progress {
+                            step: p.step,
+                            steps: job.steps,
+                            learning_rate: p.learning_rate,
+                            loss: losses(&p.loss),
+                            steps_per_s,
+                            samples_per_s: steps_per_s * job.trainer.config().batch_size as f64,
+                            paused: job.paused,
+                            gate: job.gate.as_ref().map(|g| g.message.clone()),
+                            recoveries: p.recoveries,
+                        });
+                        window = (now, 0);
+                        true
+                    } else {
+                        false
+                    }
+                }
+            };
+            if yield_now {
+                // Let the page's messages (pause, stop, settings) in.
+                sleep_ms(0).await;
+            }
+        }
+    }
+
     fn system_of(id: &str) -> Result<System, String> {
         System::from_id(id).ok_or_else(|| format!("system: unknown `{id}`"))
     }
@@ -195,7 +429,7 @@ mod worker {
             Ok(arr.to_vec())
         };
         match req {
-            Request::Train { system, config } => {
+            Request::Train { system, config, replica } => {
                 let sys = system_of(&system)?;
                 let config: TrainConfig =
                     lab_core::patch::load_over(&lab_core::session::learn::delan_config(sys), &config)
@@ -203,11 +437,37 @@ mod worker {
                 let dataset = protocol::dataset_from_rows(&system, &data()?)?;
                 let trainer = Trainer::<f32, 2>::new(&config, &dataset, None).map_err(|e| e.to_string())?;
                 let held_out = learning::held_out(&trainer, &dataset);
+                let peer = match replica {
+                    Some(r) if r.count == 2 && r.index < 2 => {
+                        let port: web_sys::MessagePort = js_sys::Reflect::get(msg, &JsValue::from_str("port"))
+                            .ok()
+                            .and_then(|p| p.dyn_into().ok())
+                            .ok_or("replica: the message has no port to the other replica")?;
+                        let inbox = Rc::new(RefCell::new(PeerInbox::default()));
+                        let q = Rc::clone(&inbox);
+                        let on_message = Closure::<dyn FnMut(MessageEvent)>::new(move |e: MessageEvent| {
+                            let mut q = q.borrow_mut();
+                            q.queue.push_back(e.data());
+                            if let Some(wake) = q.wake.take() {
+                                let _ = wake.call0(&JsValue::NULL);
+                            }
+                        });
+                        port.set_onmessage(Some(on_message.as_ref().unchecked_ref()));
+                        Some(Peer { port, index: r.index as usize, count: 2, inbox, _on_message: on_message })
+                    }
+                    Some(r) => {
+                        return Err(format!("replica: {} of {} is not supported (two replicas)", r.index, r.count))
+                    }
+                    None => None,
+                };
+                let replicated = peer.is_some();
                 let mut st = state.borrow_mut();
                 st.generation += 1;
                 let generation = st.generation;
                 st.job = Some(Job {
                     trainer,
+                    peer,
+                    pending: Control::default(),
                     held_out,
                     gate: None,
                     steps: config.steps,
@@ -218,7 +478,11 @@ mod worker {
                     generation,
                 });
                 drop(st);
-                wasm_bindgen_futures::spawn_local(train_loop(Rc::clone(state), generation));
+                if replicated {
+                    wasm_bindgen_futures::spawn_local(replica_loop(Rc::clone(state), generation));
+                } else {
+                    wasm_bindgen_futures::spawn_local(train_loop(Rc::clone(state), generation));
+                }
             }
             Request::FitSysid { system } => {
                 let sys = system_of(&system)?;
@@ -273,7 +537,12 @@ mod worker {
             Request::SetLearningRate { learning_rate } => {
                 let mut st = state.borrow_mut();
                 let job = st.job.as_mut().ok_or("no training is running")?;
-                job.trainer.set_learning_rate(learning_rate).map_err(|e| e.to_string())?;
+                if job.peer.is_some() {
+                    // Forwarded to the other replica and applied by both after the same step.
+                    job.pending.learning_rate = Some(learning_rate);
+                } else {
+                    job.trainer.set_learning_rate(learning_rate).map_err(|e| e.to_string())?;
+                }
             }
             Request::SetLossWeights { inverse, forward, energy_conservation, energy_coherence } => {
                 let mut st = state.borrow_mut();
@@ -283,7 +552,11 @@ mod worker {
                 w.forward = forward;
                 w.energy_conservation = energy_conservation;
                 w.energy_coherence = energy_coherence;
-                job.trainer.set_loss_weights(w).map_err(|e| e.to_string())?;
+                if job.peer.is_some() {
+                    job.pending.loss_weights = Some(w);
+                } else {
+                    job.trainer.set_loss_weights(w).map_err(|e| e.to_string())?;
+                }
             }
         }
         Ok(())
