@@ -26,6 +26,20 @@ const server = await serveStatic(dist);
 const { browser, cleanup } = await launchChromium();
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
+// Wait until the pendulum has been balanced (|α| < 0.2 rad, balance mode) for `seconds` of simulated time.
+async function waitBalanced(page, seconds, timeout) {
+  await page.evaluate(() => {
+    window.__held = 0; window.__last = null;
+    const tick = () => {
+      const d = document.body.dataset; const t = Number(d.t); const a = Number(d.alpha);
+      const wrapped = Math.atan2(Math.sin(a), Math.cos(a));
+      if (window.__last !== null && Math.abs(wrapped) < 0.2 && d.mode === 'balance') window.__held += t - window.__last; else if (Math.abs(wrapped) >= 0.2) window.__held = 0;
+      window.__last = t; requestAnimationFrame(tick);
+    }; tick();
+  });
+  await page.waitForFunction((s) => window.__held > s, seconds, { timeout });
+}
+
 const tests = [
   ['page loads without console errors and reports its renderer', async () => {
     const { page, problems } = await openLab(browser, server.url);
@@ -121,16 +135,7 @@ const tests = [
     await page.waitForFunction(() => document.body.dataset.model === 'delan');
     await page.click('#reset');
     // Balanced (|α| < 0.2 rad) for 2 simulated seconds within 15 s.
-    await page.evaluate(() => {
-      window.__held = 0; window.__last = null;
-      const tick = () => {
-        const d = document.body.dataset; const t = Number(d.t); const a = Number(d.alpha);
-        const wrapped = Math.atan2(Math.sin(a), Math.cos(a));
-        if (window.__last !== null && Math.abs(wrapped) < 0.2 && d.mode === 'balance') window.__held += t - window.__last; else if (Math.abs(wrapped) >= 0.2) window.__held = 0;
-        window.__last = t; requestAnimationFrame(tick);
-      }; tick();
-    });
-    await page.waitForFunction(() => window.__held > 2.0, null, { timeout: 60_000 });
+    await waitBalanced(page, 2.0, 60_000);
     fs.writeFileSync(path.join(outDir, 'delan-balanced.png'), await page.screenshot());
     assert(problems.length === 0, problems.join('\n'));
     // The trained model and the data set survive a reload.
@@ -154,16 +159,7 @@ const tests = [
     assert(s.model === 'delan', `the controller uses ${s.model}`);
     assert(/ready for swing-up/.test(await page.textContent('#txt-train')), 'the gate verdict is shown');
     const tLearned = Date.now();
-    await page.evaluate(() => {
-      window.__held = 0; window.__last = null;
-      const tick = () => {
-        const d = document.body.dataset; const t = Number(d.t); const a = Number(d.alpha);
-        const wrapped = Math.atan2(Math.sin(a), Math.cos(a));
-        if (window.__last !== null && Math.abs(wrapped) < 0.2 && d.mode === 'balance') window.__held += t - window.__last; else if (Math.abs(wrapped) >= 0.2) window.__held = 0;
-        window.__last = t; requestAnimationFrame(tick);
-      }; tick();
-    });
-    await page.waitForFunction(() => window.__held > 2.0, null, { timeout: 120_000 });
+    await waitBalanced(page, 2.0, 120_000);
     const tBalanced = Date.now();
     fs.writeFileSync(path.join(outDir, 'cartpole-learned-balanced.png'), await page.screenshot());
     console.log(`        Cartpole: learned in ${Number(s.learnS).toFixed(1)} s (${s.trainStep} steps), balanced ${((tBalanced - tLearned) / 1000).toFixed(1)} s later; ${((tBalanced - t0) / 1000).toFixed(1)} s from the click`);

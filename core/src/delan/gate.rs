@@ -176,7 +176,13 @@ pub fn assess<M: LagrangianModel<2> + ?Sized>(
             ),
         )
     } else {
-        (Verdict::Ready, format!("ready for swing-up: energy scale {pct:+.2} %, held-out forward nMSE {fwd:.4}",))
+        (
+            Verdict::Ready,
+            format!(
+                "ready for swing-up: energy scale {pct:+.2} %, held-out forward nMSE {fwd:.4} (pendulum), \
+                 {active_fwd:.3} (arm or cart)"
+            ),
+        )
     };
     GateReport { samples: samples.len(), energy_ratio, forward_nmse, inverse_nmse, verdict, message }
 }

@@ -234,23 +234,20 @@ impl Learner {
             ..ExplorationConfig::for_system(plant.system())
         };
         let explorer = Explorer::new(plant, config).map_err(|e| format!("{e}"))?;
-        Ok(Self {
-            plant: *plant,
-            settings,
-            explorer: Some(explorer),
-            data: None,
-            trainer: None,
-            gate: None,
-            last: None,
-            last_check: None,
-            first_ready_step: None,
-            held_out: Vec::new(),
-        })
+        let mut l = Self::empty(plant, settings);
+        l.explorer = Some(explorer);
+        Ok(l)
     }
 
     /// A loop that skips the recording and trains on `data` (already recorded).
     pub fn from_data(plant: &PlantConfig, settings: LearnSettings, data: &Dataset<2>) -> Result<Self, String> {
-        let mut l = Self {
+        let mut l = Self::empty(plant, settings);
+        l.start_training(data)?;
+        Ok(l)
+    }
+
+    fn empty(plant: &PlantConfig, settings: LearnSettings) -> Self {
+        Self {
             plant: *plant,
             settings,
             explorer: None,
@@ -261,9 +258,7 @@ impl Learner {
             last_check: None,
             first_ready_step: None,
             held_out: Vec::new(),
-        };
-        l.start_training(data)?;
-        Ok(l)
+        }
     }
 
     fn start_training(&mut self, raw: &Dataset<2>) -> Result<(), String> {

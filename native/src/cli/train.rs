@@ -200,6 +200,7 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
         }
     }
     let wall = t0.elapsed().as_secs_f64();
+    bar.set_length(done);
     bar.finish();
     let final_train = trainer.evaluate(false);
     let final_test = (n_test > 0).then(|| trainer.evaluate(true));
