@@ -294,7 +294,7 @@ impl Default for TrainConfig {
             split: SplitConfig::default(),
             recovery: RecoveryConfig::default(),
             batch_size: 512,
-            steps: 10_000,
+            steps: crate::eval::learning::DEFAULT_STEPS,
             seed: 0,
         }
     }

@@ -92,7 +92,7 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
     let test = args.test.as_ref().map(|p| read_dataset(p)).transpose()?.map(prepare);
     let (mut config, keys) = match &args.config {
         Some(p) => read_config(p)?,
-        None => (TrainConfig { steps: lab_core::eval::learning::DEFAULT_STEPS, ..TrainConfig::default() }, Vec::new()),
+        None => (TrainConfig::default(), Vec::new()),
     };
     if let Some(sys) = system {
         // The lab's one configuration builder supplies what the file does not set.
