@@ -166,6 +166,25 @@ const tests = [
     assert(problems.length === 0, problems.join('\n'));
     await page.close();
   }],
+  ['a model the quality gate rejects is not installed, and the page says why', async () => {
+    const { page, problems } = await openLab(browser, server.url);
+    await page.click('#tab-learn');
+    await page.fill('#inp-record-s', '20');
+    await page.click('#btn-record');
+    await page.waitForFunction(() => document.body.dataset.recording === 'done', null, { timeout: 60_000 });
+    // Far too few steps for a usable model: the gate judges the final model and rejects it.
+    await page.fill('#inp-steps', '20');
+    await page.selectOption('#sel-workers', '1');
+    await page.click('#btn-train');
+    await page.waitForFunction(() => document.body.dataset.trainDone, null, { timeout: 60_000 });
+    const s = await state(page);
+    const said = await page.textContent('#txt-train');
+    assert(s.trainGate === 'rejected', `gate: ${s.trainGate} (${said})`);
+    assert(/not installed: .*train longer \/ record more/.test(said), `the page says why: ${said}`);
+    assert(!s.models.split(',').includes('delan'), `a rejected model was installed: ${s.models}`);
+    assert(problems.length === 0, problems.join('\n'));
+    await page.close();
+  }],
   ['the setup lives in the URL fragment, and a hostile fragment falls back to defaults with a message', async () => {
     const { page, problems } = await openLab(browser, `${server.url}#system=cartpole&gains.swing_up.energy_gain=120&seed=5`);
     let s = await state(page);
