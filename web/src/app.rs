@@ -521,11 +521,16 @@ impl App {
                             self.training.worker = None;
                             self.training.helper = None;
                             self.training.paused = false;
-                            let verdict = gate.as_ref().map_or(String::new(), |g| format!("\n{}", g.message));
+                            // The last progress line already carries the verdict of an accepted check.
+                            let verdict = gate
+                                .as_ref()
+                                .filter(|g| !self.training.status.contains(&g.message))
+                                .map_or(String::new(), |g| format!("\n{}", g.message));
+                            let next = if self.learn_flow.is_some() { "" } else { "\nchoose “DeLaN” as the model" };
                             set_text(
                                 &self.el.txt_train,
                                 &format!(
-                                    "{}\ntrained {step} steps in {wall_s:.1} s{verdict}\nchoose “DeLaN” as the model",
+                                    "{}\ntrained {step} steps in {wall_s:.1} s{verdict}{next}",
                                     self.training.status
                                 ),
                             );
