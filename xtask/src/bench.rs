@@ -163,7 +163,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         run_json(
             &tb,
             "rig loop against the emulator over a pty",
-            cmd(&tb, &native, &["bench-rig", "--seconds", seconds, "--json"]),
+            cmd(&tb, &native, &["bench-rig", "--duration", seconds, "--json"]),
         ),
     ));
     results.push(("jax_after", jax(&tb)));
