@@ -594,6 +594,11 @@ impl<R: Real, const N: usize> Trainer<R, N> {
             weight_decay: sum.weight_decay / n,
             total: sum.total / n,
         };
+        self.progress(loss, last)
+    }
+
+    /// The progress report after the steps just run (`loss` their mean, `last` the last one's).
+    fn progress(&self, loss: LossTerms, last: LossTerms) -> Progress {
         Progress {
             step: self.step,
             epoch: self.epoch,
@@ -731,17 +736,7 @@ impl<R: Real, const N: usize> Trainer<R, N> {
     /// Replica step, part 3: with every shard computed or received, update (module docs).
     pub fn replica_finish(&mut self, shards: usize) -> Progress {
         let last = self.finish_step(shards);
-        Progress {
-            step: self.step,
-            epoch: self.epoch,
-            samples_seen: self.samples_seen,
-            learning_rate: self.learning_rate(),
-            loss: last,
-            last,
-            skipped: self.skipped,
-            recoveries: self.guard.recoveries,
-            diverged: self.guard.diverged,
-        }
+        self.progress(last, last)
     }
 
     /// The loss terms on the whole training (`test = false`) or test set, every sample once.
@@ -803,9 +798,6 @@ fn guard_allows<R: Real, const N: usize>(
             g.seen = 0;
         }
         return false;
-    }
-    if !loss.is_finite() {
-        return grad_finite;
     }
     g.ema = if g.ema.is_finite() { 0.9 * g.ema + 0.1 * loss } else { loss };
     g.seen += 1;

@@ -108,16 +108,42 @@ pub fn training_data(
     Ok(out)
 }
 
-/// Prepare `data` for training when it can be (it has `voltage_applied`); otherwise use it as it is
-/// (a data set without the applied voltage, e.g. imported from elsewhere, already carries its motor
-/// forces). Returns the data and whether it was prepared.
-pub fn prepare_or_keep(data: &Dataset<2>, motor: &crate::plant::MotorModel) -> (Dataset<2>, bool) {
-    if data.extra(columns::VOLTAGE_APPLIED).is_some() {
-        if let Ok(d) = training_data(data, motor, &DelanPreprocessing::default()) {
-            return (d, true);
+/// What [`prepare_or_keep`] did with a data set.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Preparation {
+    /// Prepared ([`training_data`] with the default [`DelanPreprocessing`]).
+    Prepared,
+    /// Kept as it is: it has no `voltage_applied` column (its motor forces are used as recorded).
+    NoVoltage,
+    /// Kept as it is: the preparation failed (the reason, e.g. an uneven time step).
+    Failed(String),
+}
+
+impl Preparation {
+    /// A sentence for the user when the data were not prepared.
+    pub fn note(&self) -> Option<String> {
+        match self {
+            Self::Prepared => None,
+            Self::NoVoltage => Some(format!(
+                "training on the data as recorded: no `{}` column to re-derive the motor force from",
+                columns::VOLTAGE_APPLIED
+            )),
+            Self::Failed(why) => Some(format!("training on the data as recorded: could not prepare them ({why})")),
         }
     }
-    (data.clone(), false)
+}
+
+/// Prepare `data` for training when it can be (it has `voltage_applied`); otherwise use it as it is
+/// (a data set without the applied voltage, e.g. imported from elsewhere, already carries its motor
+/// forces), and say which.
+pub fn prepare_or_keep(data: &Dataset<2>, motor: &crate::plant::MotorModel) -> (Dataset<2>, Preparation) {
+    if data.extra(columns::VOLTAGE_APPLIED).is_none() {
+        return (data.clone(), Preparation::NoVoltage);
+    }
+    match training_data(data, motor, &DelanPreprocessing::default()) {
+        Ok(d) => (d, Preparation::Prepared),
+        Err(e) => (data.clone(), Preparation::Failed(format!("{e}"))),
+    }
 }
 
 /// Most held-out samples the gate judges on: a longer held-out set is thinned evenly. At 500 Hz
@@ -156,8 +182,8 @@ pub struct LearnSettings {
     pub check_every: u64,
     /// Stop training as soon as the gate accepts the model (at a check); otherwise run every step.
     pub stop_when_ready: bool,
-    /// How recorded data are prepared (`None`: train on the recording as it is).
-    pub preprocessing: Option<DelanPreprocessing>,
+    /// Prepare the recording ([`prepare_or_keep`]); `false`: train on it as it is.
+    pub prepare: bool,
     /// A partial training configuration (JSON) laid over [`train_config`]'s (`None`: the lab's).
     pub config_patch: Option<String>,
 }
@@ -171,7 +197,7 @@ impl Default for LearnSettings {
             gate: GateThresholds::default(),
             check_every: 250,
             stop_when_ready: true,
-            preprocessing: Some(DelanPreprocessing::default()),
+            prepare: true,
             config_patch: None,
         }
     }
@@ -262,12 +288,7 @@ impl Learner {
     }
 
     fn start_training(&mut self, raw: &Dataset<2>) -> Result<(), String> {
-        let data = match &self.settings.preprocessing {
-            Some(pre) if raw.extra(columns::VOLTAGE_APPLIED).is_some() => {
-                training_data(raw, &self.plant.model.motor(), pre).map_err(|e| format!("{e}"))?
-            }
-            _ => raw.clone(),
-        };
+        let data = if self.settings.prepare { prepare_or_keep(raw, &self.plant.model.motor()).0 } else { raw.clone() };
         let system = self.plant.system();
         let mut config =
             train_config(system, self.plant.model.upright_energy_j(), self.settings.steps, self.settings.seed);

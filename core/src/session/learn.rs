@@ -13,13 +13,8 @@ use alloc::string::{String, ToString};
 /// The DeLaN training configuration the lab uses for a system: the defaults with the energy clamp at
 /// the system's published upright energy and, for the Cartpole, a prismatic first joint.
 pub fn delan_config(system: System) -> TrainConfig {
-    let d = TrainConfig::default();
-    crate::eval::learning::train_config(
-        system,
-        AnalyticModel::default_for(system).upright_energy_j(),
-        crate::eval::learning::DEFAULT_STEPS,
-        d.seed,
-    )
+    use crate::eval::learning::{train_config, DEFAULT_STEPS};
+    train_config(system, AnalyticModel::default_for(system).upright_energy_j(), DEFAULT_STEPS, 0)
 }
 
 /// Fit the SysID baseline to a data set of `system` (known structure from the published geometry)

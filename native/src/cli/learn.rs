@@ -110,7 +110,7 @@ fn run_once(args: &Args, plant: &PlantConfig, seed: u64, exec: &mut Threads) -> 
         seed,
         check_every: args.check_every,
         stop_when_ready: !args.all_steps,
-        preprocessing: if args.raw { None } else { Some(Default::default()) },
+        prepare: !args.raw,
         config_patch: args.config.clone(),
         ..LearnSettings::default()
     };

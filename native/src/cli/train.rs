@@ -77,19 +77,25 @@ pub fn run(args: Args) -> CliResult {
 }
 
 fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
-    let system = {
-        let d = read_dataset(&args.data)?;
-        system_of(&d)
-    };
-    let prepare = |d: lab_core::dataset::Dataset<2>| match system {
+    let recorded = read_dataset(&args.data)?;
+    let system = system_of(&recorded);
+    // The lab's preparation (zero-phase derivatives, matched torque low-pass) where it applies.
+    let prepare = |d: lab_core::dataset::Dataset<2>, path: &std::path::Path| match system {
         Some(sys) if !args.raw => {
             let motor = lab_core::plant::AnalyticModel::default_for(sys).motor();
-            lab_core::eval::learning::prepare_or_keep(&d, &motor).0
+            let (prepared, how) = lab_core::eval::learning::prepare_or_keep(&d, &motor);
+            if let (Some(note), false) = (how.note(), args.quiet) {
+                eprintln!("{}: {note}", path.display());
+            }
+            prepared
         }
         _ => d,
     };
-    let data = prepare(read_dataset(&args.data)?);
-    let test = args.test.as_ref().map(|p| read_dataset(p)).transpose()?.map(prepare);
+    let data = prepare(recorded, &args.data);
+    let test = match &args.test {
+        Some(p) => Some(prepare(read_dataset(p)?, p)),
+        None => None,
+    };
     let (mut config, keys) = match &args.config {
         Some(p) => read_config(p)?,
         None => (TrainConfig::default(), Vec::new()),
