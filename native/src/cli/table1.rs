@@ -19,6 +19,7 @@ use lab_core::eval::table1::{
     paper_column, short_name, Balancer, CellFigures, DecompositionSeries, Signal, Stage, Table1Config, Table1Run,
 };
 use lab_core::eval::trials::TrialResult;
+use lab_core::sim::rig::RigEffect;
 use lab_core::sim::PlantMode;
 use lab_core::sysid::file::{DataInfo, SysidFile};
 use lab_core::systems::System;
@@ -79,6 +80,18 @@ pub struct Args {
     /// sources in docs/pd-balancer-sources.md). Both are fixed for every model.
     #[arg(long, default_value = "lqr", value_parser = parse_balancer)]
     balancer: Balancer,
+    /// On the `rig` plant, switch on only this effect (the ablation table of docs/reproduction.md):
+    /// inertia, tolerances, amplifier, asymmetric_coulomb, ripple, pre_sliding, tilt, encoder_offset,
+    /// latency or nominal_labels. Default: every effect of the committed configuration.
+    #[arg(long, value_name = "EFFECT", value_parser = parse_rig_effect)]
+    rig_only: Option<RigEffect>,
+}
+
+fn parse_rig_effect(s: &str) -> Result<RigEffect, String> {
+    RigEffect::from_id(s).ok_or_else(|| {
+        let ids: Vec<&str> = RigEffect::ALL.iter().map(|e| e.id()).collect();
+        format!("unknown rig effect `{s}` (expected one of {})", ids.join(", "))
+    })
 }
 
 fn parse_balancer(s: &str) -> Result<Balancer, String> {
@@ -95,6 +108,9 @@ fn model_color(kind: ModelKind) -> (u8, u8, u8) {
 
 /// Run `table1`.
 pub fn run(args: Args) -> CliResult {
+    if args.rig_only.is_some() && !args.plant.contains(&PlantMode::Rig) {
+        return Err(CliError::Usage("--rig-only needs --plant rig".into()));
+    }
     if let Some(n) = args.seeds {
         if n == 0 {
             return Err(CliError::Usage("--seeds must be at least 1".into()));
@@ -130,6 +146,7 @@ fn config_of(args: &Args, seed: u64) -> Table1Config {
         config.exploration_s = Some(s);
     }
     config.balancer = args.balancer;
+    config.rig_only = args.rig_only;
     // The rig protocol: one preprocessing for every model.
     config.shared_preprocessing = config.plants.contains(&PlantMode::Rig);
     config

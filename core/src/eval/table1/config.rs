@@ -7,6 +7,7 @@ use crate::collect::ExplorationConfig;
 use crate::delan::config::TrainConfig;
 use crate::eval::learning::DelanPreprocessing;
 use crate::rng::Rng;
+use crate::sim::rig::RigEffect;
 use crate::sim::{PlantConfig, PlantMode, CONTROL_PERIOD_S};
 use crate::sysid::fit::{Derivatives, FitOptions};
 use crate::systems::System;
@@ -104,6 +105,10 @@ pub struct Table1Config {
     /// every model, as the `rig` protocol prescribes. Off: SysID prepares the raw exploration data by
     /// [`sysid`](Self::sysid)'s own options.
     pub shared_preprocessing: bool,
+    /// On the `rig` plant, switch on only this effect ([`RigEffects::only`](crate::sim::rig::RigEffects::only): the realistic plant plus
+    /// one departure, for the ablation table); `None`: the committed configuration, every effect on.
+    /// Ignored on the other plants.
+    pub rig_only: Option<RigEffect>,
     /// The two trials whose orbits are kept for Fig. 5.
     pub orbit_trials: [u32; 2],
     /// Keep every this many periods of those orbits.
@@ -138,6 +143,7 @@ impl Table1Config {
             },
             balancer: Balancer::Lqr,
             shared_preprocessing: false,
+            rig_only: None,
             orbit_trials: [0, 1],
             orbit_stride: 2,
             chunks: ChunkSizes::default(),

@@ -7,7 +7,7 @@
 use crate::error::{CliError, CliResult};
 use crate::threads::Threads;
 use lab_core::eval::stats::Rate;
-use lab_core::eval::table1::{Table1Config, Table1Run};
+use lab_core::eval::table1::{energy_diagnostic, Table1Config, Table1Run};
 use lab_core::eval::trials::run_trials;
 use serde_json::{json, Map, Value};
 use std::time::Instant;
@@ -15,21 +15,34 @@ use std::time::Instant;
 /// The rows of the pooled table, in order.
 const ROWS: [&str; 4] = ["analytic", "sysid_paper", "sysid", "delan"];
 
+/// One seed's outcome in one row of one cell.
+#[derive(Clone, Copy)]
+struct SeedOutcome {
+    seed: u64,
+    successes: u32,
+    trials: u32,
+    /// The model's energy diagnostic on that unit (`E_p / E* − 1` over the orbit, mean), when it has one.
+    energy_error_mean: Option<f64>,
+}
+
 /// Successes and trials per seed of one row of one cell.
 #[derive(Default, Clone)]
 struct Tally {
-    per_seed: Vec<(u64, u32, u32)>,
+    per_seed: Vec<SeedOutcome>,
 }
 
 impl Tally {
-    fn add(&mut self, seed: u64, successes: u32, trials: u32) {
-        self.per_seed.push((seed, successes, trials));
+    fn add(&mut self, outcome: SeedOutcome) {
+        self.per_seed.push(outcome);
     }
     fn json(&self) -> Value {
-        let (s, n) = self.per_seed.iter().fold((0, 0), |(s, n), &(_, a, b)| (s + a, n + b));
+        let (s, n) = self.per_seed.iter().fold((0, 0), |(s, n), o| (s + o.successes, n + o.trials));
         let r = Rate::new(s, n);
-        let mut rates: Vec<f64> =
-            self.per_seed.iter().map(|&(_, a, b)| if b == 0 { 0.0 } else { f64::from(a) / f64::from(b) }).collect();
+        let mut rates: Vec<f64> = self
+            .per_seed
+            .iter()
+            .map(|o| if o.trials == 0 { 0.0 } else { f64::from(o.successes) / f64::from(o.trials) })
+            .collect();
         rates.sort_by(f64::total_cmp);
         let (min, median, max) = match rates.len() {
             0 => (None, None, None),
@@ -38,13 +51,16 @@ impl Tally {
         json!({
             "rate": r.rate, "ci_low": r.ci_low, "ci_high": r.ci_high, "trials": r.trials, "successes": r.successes,
             "per_seed_min": min, "per_seed_median": median, "per_seed_max": max,
-            "per_seed": self.per_seed.iter().map(|&(seed, a, b)| json!({"seed": seed, "successes": a, "trials": b})).collect::<Vec<_>>(),
+            "per_seed": self.per_seed.iter().map(|o| json!({
+                "seed": o.seed, "successes": o.successes, "trials": o.trials, "energy_error_mean": o.energy_error_mean,
+            })).collect::<Vec<_>>(),
         })
     }
 }
 
 /// Run `make(seed)` for every seed, pool and print (module docs).
 pub fn run(seeds: u64, threads: usize, json_out: bool, make: impl Fn(u64) -> Table1Config) -> CliResult {
+    let rig_only = make(0).rig_only.map(|e| e.id());
     let t0 = Instant::now();
     let mut exec = Threads::new(threads);
     // (system, plant) → row → tally, in the first seed's cell order.
@@ -67,27 +83,35 @@ pub fn run(seeds: u64, threads: usize, json_out: bool, make: impl Fn(u64) -> Tab
             let by_id = |id: &str| cell.models.iter().find(|m| m.model.id() == id);
             for (r, id) in [(0, "analytic"), (2, "sysid"), (3, "delan")] {
                 if let Some(m) = by_id(id) {
-                    rows[r].add(seed, m.successes, m.trials);
+                    rows[r].add(SeedOutcome {
+                        seed,
+                        successes: m.successes,
+                        trials: m.trials,
+                        energy_error_mean: m.energy.as_ref().map(|e| e.orbit_error_mean),
+                    });
                 }
             }
             // The paper-literal SysID: the same fit, the potential's mass from the standard parameters.
             let (plant, gains, trials) = job.cell_trial_setup(i).expect("the cell exists");
-            let (s, n) = match job.sysid_fit(i) {
+            let (successes, energy_error_mean) = match job.sysid_fit(i) {
                 Some(fit) => {
                     let literal = fit.model.paper_literal();
                     let summary = run_trials(plant, &literal, gains, trials)
                         .map_err(|e| CliError::Failed(format!("table1, seed {seed}: paper-literal SysID: {e}")))?;
-                    (summary.successes, trials.trials)
+                    // Against the nominal model, at the positions the table's own diagnostic uses.
+                    let soft = plant.model.active_limits().soft;
+                    let energy = energy_diagnostic(&literal, &plant.model, &[-0.4 * soft, 0.0, 0.4 * soft]);
+                    (summary.successes, Some(energy.orbit_error_mean))
                 }
                 // No fit: every trial of that row fails, as in the table's own SysID row.
-                None => (0, trials.trials),
+                None => (0, None),
             };
-            rows[1].add(seed, s, n);
+            rows[1].add(SeedOutcome { seed, successes, trials: trials.trials, energy_error_mean });
             let line: Vec<String> = ROWS
                 .iter()
                 .zip(rows.iter())
                 .map(|(id, t)| {
-                    let (a, b) = t.per_seed.last().map_or((0, 0), |&(_, a, b)| (a, b));
+                    let (a, b) = t.per_seed.last().map_or((0, 0), |o| (o.successes, o.trials));
                     format!("{id} {a}/{b}")
                 })
                 .collect();
@@ -111,7 +135,7 @@ pub fn run(seeds: u64, threads: usize, json_out: bool, make: impl Fn(u64) -> Tab
     }
     let wall_s = t0.elapsed().as_secs_f64();
     let balancer = make(0).balancer.id();
-    let out = json!({ "seeds": seeds, "balancer": balancer, "table": table, "wall_s": wall_s, "threads": threads,
+    let out = json!({ "seeds": seeds, "balancer": balancer, "rig_only": rig_only, "table": table, "wall_s": wall_s, "threads": threads,
         "protocol": "docs/reproduction.md, Table I on the rig plant" });
     if json_out {
         println!("{}", serde_json::to_string_pretty(&out).unwrap_or_default());
@@ -135,7 +159,8 @@ pub fn run(seeds: u64, threads: usize, json_out: bool, make: impl Fn(u64) -> Tab
                 );
             }
         }
-        println!("\n{seeds} seeds, {balancer} balancer, {wall_s:.0} s wall");
+        let effects = rig_only.map_or_else(|| "every rig effect".to_string(), |e| format!("only the rig effect {e}"));
+        println!("\n{seeds} seeds, {balancer} balancer, {effects}, {wall_s:.0} s wall");
     }
     Ok(())
 }
