@@ -80,18 +80,33 @@ pub struct Args {
     /// sources in docs/pd-balancer-sources.md). Both are fixed for every model.
     #[arg(long, default_value = "lqr", value_parser = parse_balancer)]
     balancer: Balancer,
-    /// On the `rig` plant, switch on only this effect (the ablation table of docs/reproduction.md):
-    /// inertia, tolerances, amplifier, asymmetric_coulomb, ripple, pre_sliding, tilt, encoder_offset,
-    /// latency or nominal_labels. Default: every effect of the committed configuration.
-    #[arg(long, value_name = "EFFECT", value_parser = parse_rig_effect)]
-    rig_only: Option<RigEffect>,
+    /// On the `rig` plant, switch on only these effects (comma-separated; the ablation table of
+    /// docs/reproduction.md): inertia, tolerances, amplifier, asymmetric_coulomb, ripple, pre_sliding,
+    /// tilt, encoder_offset, latency, nominal_labels — or `none` (the realistic plant under the rig's
+    /// protocol). Default: every effect of the committed configuration.
+    #[arg(long, value_name = "EFFECTS", value_parser = parse_rig_effects)]
+    rig_only: Option<RigEffects>,
 }
 
-fn parse_rig_effect(s: &str) -> Result<RigEffect, String> {
-    RigEffect::from_id(s).ok_or_else(|| {
-        let ids: Vec<&str> = RigEffect::ALL.iter().map(|e| e.id()).collect();
-        format!("unknown rig effect `{s}` (expected one of {})", ids.join(", "))
-    })
+/// `--rig-only`'s list (a newtype: clap would otherwise split a `Vec` per occurrence).
+#[derive(Clone, Debug)]
+struct RigEffects(Vec<RigEffect>);
+
+fn parse_rig_effects(s: &str) -> Result<RigEffects, String> {
+    if s.trim() == "none" {
+        return Ok(RigEffects(Vec::new()));
+    }
+    let mut out = Vec::new();
+    for id in s.split(',').map(str::trim) {
+        let effect = RigEffect::from_id(id).ok_or_else(|| {
+            let ids: Vec<&str> = RigEffect::ALL.iter().map(|e| e.id()).collect();
+            format!("unknown rig effect `{id}` (expected `none` or a comma-separated list of {})", ids.join(", "))
+        })?;
+        if !out.contains(&effect) {
+            out.push(effect);
+        }
+    }
+    Ok(RigEffects(out))
 }
 
 fn parse_balancer(s: &str) -> Result<Balancer, String> {
@@ -146,7 +161,7 @@ fn config_of(args: &Args, seed: u64) -> Table1Config {
         config.exploration_s = Some(s);
     }
     config.balancer = args.balancer;
-    config.rig_only = args.rig_only;
+    config.rig_only = args.rig_only.as_ref().map(|r| r.0.clone());
     // The rig protocol: one preprocessing for every model.
     config.shared_preprocessing = config.plants.contains(&PlantMode::Rig);
     config

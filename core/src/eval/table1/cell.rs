@@ -81,8 +81,13 @@ impl Cell {
     pub(super) fn new(config: &Table1Config, system: System, plant: PlantMode) -> Result<Self, Table1Error> {
         let mut plant_config = PlantConfig::new(system, plant);
         if plant == PlantMode::Rig {
-            if let Some(effect) = config.rig_only {
-                plant_config.rig = RigEffects::only(system, effect);
+            if let Some(effects) = &config.rig_only {
+                let full = RigEffects::for_system(system);
+                plant_config.rig = RigEffects::none();
+                plant_config.rig.ripple_period = full.ripple_period;
+                for &effect in effects {
+                    plant_config.rig.set(effect, &full);
+                }
             }
             // Each seed is another physical unit (docs/reproduction.md, the rig protocol).
             plant_config.rig.unit_seed = config.seed;
@@ -149,11 +154,15 @@ mod tests {
             let all = Cell::new(&config, system, PlantMode::Rig).unwrap();
             assert_eq!(all.plant_config.rig, RigEffects { unit_seed: 7, ..committed });
             assert_eq!(all.plant_config.rig.unit_seed, 7);
+            config.rig_only = Some(Vec::new());
+            let none = Cell::new(&config, system, PlantMode::Rig).unwrap();
+            assert!(RigEffect::ALL.iter().all(|&e| !none.plant_config.rig.is_on(e)), "{system:?}");
             for effect in RigEffect::ALL {
-                config.rig_only = Some(effect);
+                config.rig_only = Some(alloc::vec![effect]);
+                let only = RigEffects { unit_seed: 7, ..RigEffects::only(system, effect) };
                 let cell = Cell::new(&config, system, PlantMode::Rig).unwrap();
                 let rig = &cell.plant_config.rig;
-                assert_eq!(rig.unit_seed, 7, "{effect:?}");
+                assert_eq!(*rig, only, "{effect:?}");
                 for other in RigEffect::ALL {
                     // (The IP02's committed configuration has no unmodelled inertia: docs/rig-plant.md.)
                     let expected = other == effect && committed.is_on(effect);

@@ -105,10 +105,10 @@ pub struct Table1Config {
     /// every model, as the `rig` protocol prescribes. Off: SysID prepares the raw exploration data by
     /// [`sysid`](Self::sysid)'s own options.
     pub shared_preprocessing: bool,
-    /// On the `rig` plant, switch on only this effect ([`RigEffects::only`](crate::sim::rig::RigEffects::only): the realistic plant plus
-    /// one departure, for the ablation table); `None`: the committed configuration, every effect on.
+    /// On the `rig` plant, switch on only these effects of the committed configuration (the realistic
+    /// plant plus these departures; empty: none of them), for the ablation table; `None`: every effect.
     /// Ignored on the other plants.
-    pub rig_only: Option<RigEffect>,
+    pub rig_only: Option<Vec<RigEffect>>,
     /// The two trials whose orbits are kept for Fig. 5.
     pub orbit_trials: [u32; 2],
     /// Keep every this many periods of those orbits.

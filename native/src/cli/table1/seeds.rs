@@ -60,7 +60,7 @@ impl Tally {
 
 /// Run `make(seed)` for every seed, pool and print (module docs).
 pub fn run(seeds: u64, threads: usize, json_out: bool, make: impl Fn(u64) -> Table1Config) -> CliResult {
-    let rig_only = make(0).rig_only.map(|e| e.id());
+    let rig_only: Option<Vec<&str>> = make(0).rig_only.map(|v| v.iter().map(|e| e.id()).collect());
     let t0 = Instant::now();
     let mut exec = Threads::new(threads);
     // (system, plant) → row → tally, in the first seed's cell order.
@@ -159,7 +159,11 @@ pub fn run(seeds: u64, threads: usize, json_out: bool, make: impl Fn(u64) -> Tab
                 );
             }
         }
-        let effects = rig_only.map_or_else(|| "every rig effect".to_string(), |e| format!("only the rig effect {e}"));
+        let effects = match &rig_only {
+            None => "every rig effect".to_string(),
+            Some(v) if v.is_empty() => "no rig effect".to_string(),
+            Some(v) => format!("only the rig effects {}", v.join(", ")),
+        };
         println!("\n{seeds} seeds, {balancer} balancer, {effects}, {wall_s:.0} s wall");
     }
     Ok(())
