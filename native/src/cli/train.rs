@@ -116,6 +116,7 @@ fn check_outputs(args: &Args) -> CliResult {
 fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
     check_outputs(&args)?;
     let recorded = read_dataset(&args.data)?;
+    let data_has_voltage = recorded.extra(lab_core::dataset::columns::VOLTAGE_APPLIED).is_some();
     let system = system_of(&recorded);
     // The lab's preparation (zero-phase derivatives, matched torque low-pass) where it applies.
     let prepare = |d: lab_core::dataset::Dataset<2>, path: &std::path::Path| match system {
@@ -293,6 +294,13 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
             );
         }
         eprintln!("quality gate: {}", verdict.message);
+        if args.raw && verdict.verdict != gate::Verdict::Ready && data_has_voltage {
+            // docs/reproduction.md, "Learning from what a rig records": causal estimates lag the force.
+            eprintln!(
+                "  note: trained on the recorded derivatives (--raw); a rig's online estimates lag the motor force — \
+                 without --raw they are re-derived offline from the positions"
+            );
+        }
         eprintln!("train: {}", fmt_terms(&final_train));
         if let Some(t) = &final_test {
             eprintln!("test:  {}", fmt_terms(t));
