@@ -2,6 +2,7 @@
 //! seed), the errors the lab returns, and the [`Lab`] methods that change the setup live.
 
 use super::*;
+use crate::sim::rig::{RigEffect, RigEffects};
 
 /// Everything a user can set and share: system, plant, gains, model, ghost, seed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -70,10 +71,36 @@ impl Setup {
         Ok(())
     }
 
+    /// What a fragment is written against and read over: the system's defaults, with the `rig`
+    /// plant's committed effects in place (so a link to the `rig` plant names only the toggles that
+    /// differ from them, e.g. `plant.rig.deadband_v=0`).
+    fn fragment_base(system: System) -> serde_json::Value {
+        let mut base = serde_json::to_value(Self::for_system(system)).unwrap_or_default();
+        if let (Some(plant), Ok(rig)) = (
+            base.get_mut("plant").and_then(|p| p.as_object_mut()),
+            serde_json::to_value(RigEffects::for_system(system)),
+        ) {
+            plant.insert("rig".into(), rig);
+        }
+        base
+    }
+
     /// The setup as a URL fragment (without `#`): `system=…` and the settings that differ from the
-    /// system's defaults.
+    /// system's defaults. The `rig` plant's effects are written on the `rig` plant only (elsewhere
+    /// they are not used).
     pub fn to_fragment(&self) -> String {
-        let diff = share::to_fragment(self, &Self::for_system(self.system));
+        let mut value = serde_json::to_value(self).unwrap_or_default();
+        if let Some(plant) = value.get_mut("plant").and_then(|p| p.as_object_mut()) {
+            match self.plant.rig_effects().map(serde_json::to_value) {
+                Some(Ok(rig)) => {
+                    plant.insert("rig".into(), rig);
+                }
+                _ => {
+                    plant.remove("rig");
+                }
+            }
+        }
+        let diff = share::to_fragment(&value, &Self::fragment_base(self.system));
         let mut out = format!("system={}", self.system.id());
         for pair in diff.split('&').filter(|p| !p.is_empty() && !p.starts_with("system=")) {
             out.push('&');
@@ -94,11 +121,20 @@ impl Setup {
                 })?;
             }
         }
-        let setup: Setup =
-            share::from_fragment(f, &Self::for_system(system)).map_err(|e| setup_err(&e.field, e.message))?;
+        let value: serde_json::Value =
+            share::from_fragment(f, &Self::fragment_base(system)).map_err(|e| setup_err(&e.field, e.message))?;
+        let mut setup: Setup = serde_json::from_value(value).map_err(|e| setup_err("", format!("{e}")))?;
         setup.validate()?;
+        if setup.plant.mode != PlantMode::Rig {
+            // Not used off the rig plant (and not written there): the plant's preset value.
+            setup.plant.rig = RigEffects::none();
+        }
         Ok(setup)
     }
+}
+
+fn not_rig() -> LabError {
+    setup_err("plant.mode", "the rig effects act on the rig plant only: select it first").into()
 }
 
 /// The documented gains of the plant's system with the safety limits from its parameters and the
@@ -185,6 +221,10 @@ impl Lab {
             let mut s = Setup::for_system(system);
             // The same kind of plant (ideal, realistic or rig) for the other system, at its presets.
             s.plant = PlantConfig::new(system, self.setup.plant.mode);
+            if let Some(rig) = self.setup.plant.rig_effects() {
+                // The toggles carry over: what is off here is off there too.
+                s.plant.rig = rig.carried_to(self.setup.system, system);
+            }
             s.gains = default_gains(&s.plant);
             s.seed = self.setup.seed;
             self.apply_setup(s)?;
@@ -227,9 +267,114 @@ impl Lab {
         self.set_gains(gains)
     }
 
+    /// Switch the plant between ideal, realistic and rig, live (parameters and state kept). Every plant
+    /// but the ideal one has the real bridge's one-period actuation delay. Entering the `rig` plant
+    /// with no effects set gives the system's committed configuration ([`RigEffects::for_system`]);
+    /// leaving it keeps its toggles (unused) for the next visit.
+    pub fn set_plant_mode(&mut self, mode: PlantMode) -> Result<(), LabError> {
+        let mut plant = self.setup.plant;
+        plant.mode = mode;
+        plant.actuation_delay = mode != PlantMode::Ideal;
+        if mode == PlantMode::Rig && plant.rig.is_off() {
+            plant.rig = RigEffects::for_system(self.setup.system);
+        }
+        self.set_plant(plant)
+    }
+
+    /// The `rig` plant's effects in use (`None` on the other plants).
+    pub fn rig_effects(&self) -> Option<&RigEffects> {
+        self.setup.plant.rig_effects()
+    }
+
+    /// Switch one effect of the `rig` plant on (at the system's committed magnitude,
+    /// [`RigEffects::for_system`]) or off, live: the plant's unit is rebuilt with the new effects
+    /// (same unit seed), the state is kept. An effect the system's rig does not have
+    /// ([`RigEffect::absent_because`]) stays off. Only on the `rig` plant (an error elsewhere).
+    pub fn set_rig_effect(&mut self, effect: RigEffect, on: bool) -> Result<(), LabError> {
+        let mut rig = *self.rig_effects().ok_or_else(not_rig)?;
+        if on {
+            rig.set(effect, &RigEffects::for_system(self.setup.system));
+        } else {
+            rig.clear(effect);
+        }
+        self.set_rig_effects(rig)
+    }
+
+    /// Every effect of the `rig` plant on (the committed configuration) or off, keeping the unit seed;
+    /// only on the `rig` plant.
+    pub fn set_all_rig_effects(&mut self, on: bool) -> Result<(), LabError> {
+        let mut rig = *self.rig_effects().ok_or_else(not_rig)?;
+        for e in RigEffect::ALL {
+            if on {
+                rig.set(e, &RigEffects::for_system(self.setup.system));
+            } else {
+                rig.clear(e);
+            }
+        }
+        self.set_rig_effects(rig)
+    }
+
+    fn set_rig_effects(&mut self, rig: RigEffects) -> Result<(), LabError> {
+        let mut plant = self.setup.plant;
+        plant.rig = rig;
+        self.set_plant(plant)
+    }
+
     /// Change the seed of the plant noise (restarts the run).
     pub fn set_seed(&mut self, seed: u64) -> Result<(), LabError> {
         self.setup.seed = seed;
         self.reset()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rig_effects_toggle_live_travel_in_the_link_and_carry_over_to_the_other_system() {
+        let mut lab = Lab::new();
+        assert!(lab.rig_effects().is_none());
+        assert!(lab.set_rig_effect(RigEffect::Amplifier, false).is_err(), "only on the rig plant");
+        lab.set_plant_mode(PlantMode::Rig).unwrap();
+        let full = RigEffects::for_system(System::Furuta);
+        assert_eq!(lab.rig_effects(), Some(&full), "the committed configuration by default");
+        assert!(lab.setup().plant.actuation_delay);
+        lab.advance(0.2);
+        let q = lab.state().q;
+        lab.set_rig_effect(RigEffect::Amplifier, false).unwrap();
+        assert_eq!(lab.state().q, q, "the state is kept");
+        let rig = *lab.rig_effects().unwrap();
+        for e in RigEffect::ALL {
+            assert_eq!(rig.is_on(e), e != RigEffect::Amplifier, "{}", e.id());
+        }
+        assert_eq!(lab.plant().rig().unwrap().effects.deadband_v, 0.0, "the plant was rebuilt with it off");
+        let f = lab.setup().to_fragment();
+        assert!(f.contains("plant.mode=rig") && f.contains("plant.rig.deadband_v=0"), "{f}");
+        assert!(!f.contains("plant.rig.tilt_rad"), "only the toggles that differ are written: {f}");
+        assert_eq!(&Setup::from_fragment(&f).unwrap(), lab.setup());
+
+        // Leaving the rig plant and coming back keeps the toggles; links off the rig plant leave them out.
+        lab.set_plant_mode(PlantMode::Realistic).unwrap();
+        assert!(lab.rig_effects().is_none() && !lab.setup().to_fragment().contains("plant.rig"));
+        lab.set_plant_mode(PlantMode::Rig).unwrap();
+        assert_eq!(lab.rig_effects(), Some(&rig));
+
+        // Switching system: what is off stays off, at the other system's magnitudes.
+        lab.set_system(System::Cartpole).unwrap();
+        assert_eq!(lab.setup().plant.mode, PlantMode::Rig);
+        let c = *lab.rig_effects().unwrap();
+        assert!(!c.is_on(RigEffect::Amplifier) && c.is_on(RigEffect::Tilt));
+        assert_eq!(c.tilt_rad, RigEffects::for_system(System::Cartpole).tilt_rad);
+        lab.set_rig_effect(RigEffect::Inertia, true).unwrap();
+        assert!(!lab.rig_effects().unwrap().is_on(RigEffect::Inertia), "the IP02's rig has no such effect");
+
+        lab.set_all_rig_effects(false).unwrap();
+        assert!(RigEffect::ALL.iter().all(|e| !lab.rig_effects().unwrap().is_on(*e)));
+        let f = lab.setup().to_fragment();
+        assert_eq!(&Setup::from_fragment(&f).unwrap(), lab.setup(), "{f}");
+        lab.set_all_rig_effects(true).unwrap();
+        assert_eq!(lab.rig_effects(), Some(&RigEffects::for_system(System::Cartpole)));
+        assert!(!lab.setup().to_fragment().contains("plant.rig"), "all on: nothing to write");
     }
 }

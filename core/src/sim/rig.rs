@@ -50,6 +50,8 @@ use crate::math;
 use crate::model::{ConfigTerms, LagrangianModel, State};
 use crate::rng::Rng;
 use crate::systems::{AnalyticModel, MotorModel, ParamError, System};
+use alloc::string::String;
+use alloc::vec::Vec;
 use serde::{Deserialize, Serialize};
 
 /// Sub-stream of [`RigEffects::unit_seed`] the per-unit draws come from.
@@ -132,6 +134,38 @@ impl RigEffect {
             Self::EncoderOffset => "encoder zero offsets",
             Self::Latency => "variable latency",
             Self::NominalLabels => "labels from the commanded voltage",
+        }
+    }
+
+    /// What the effect does to the plant, in a phrase (the page's tooltips put the magnitude after it,
+    /// [`RigEffects::magnitude`]).
+    pub const fn what(self) -> &'static str {
+        match self {
+            Self::Inertia => "inertia the published model leaves out",
+            Self::Tolerances => {
+                "the unit's masses, lengths, inertias and motor constants off within their tolerances, drawn once per unit"
+            }
+            Self::Amplifier => "the amplifier passes nothing below its dead band and limits the motor current",
+            Self::AsymmetricCoulomb => "Coulomb friction stronger in one direction than the other",
+            Self::Ripple => "friction that varies with the active joint's position",
+            Self::PreSliding => "sticking acts as a stiff spring (Dahl bristle), with hysteresis at reversals",
+            Self::Tilt => "gravity pulls the arm or the cart: the base or the track is not level",
+            Self::EncoderOffset => "both encoders' zeros off, drawn once per unit",
+            Self::Latency => "a command now and then reaches the motor one period (2 ms) late",
+            Self::NominalLabels => {
+                "the recorded motor force comes from the commanded voltage through the nominal motor constants, as on a real rig"
+            }
+        }
+    }
+
+    /// Why the effect is not part of `system`'s committed rig ([`RigEffects::for_system`]), or `None`
+    /// when it is.
+    pub const fn absent_because(self, system: System) -> Option<&'static str> {
+        match (self, system) {
+            (Self::Inertia, System::Cartpole) => Some(
+                "not on the IP02: its published model already carries the rotor, and nothing is published beyond it",
+            ),
+            _ => None,
         }
     }
 }
@@ -345,6 +379,126 @@ impl RigEffects {
             RigEffect::Latency => self.late_probability != 0.0,
             RigEffect::NominalLabels => self.nominal_labels,
         }
+    }
+
+    /// The magnitude of `effect` in `self`, with units, as `system`'s joints name them (`"dead band
+    /// 0.3 V, current limit 2 A"`); `None` when the effect is off.
+    pub fn magnitude(&self, effect: RigEffect, system: System) -> Option<String> {
+        use alloc::format;
+        if !self.is_on(effect) {
+            return None;
+        }
+        let furuta = system == System::Furuta;
+        let (joint, passive) = if furuta { ("arm", "pendulum") } else { ("cart", "pendulum") };
+        let pct = |x: f64| format!("±{:.0} %", 100.0 * x);
+        let signed = |x: f64| format!("{}{:.0} %", if x < 0.0 { '−' } else { '+' }, 100.0 * x.abs());
+        let mut parts: Vec<String> = Vec::new();
+        match effect {
+            RigEffect::Inertia => {
+                if self.pendulum_spin_inertia_kg_m2 != 0.0 {
+                    parts.push(format!("pendulum spin J_p sin²α, J_p = {:e} kg·m²", self.pendulum_spin_inertia_kg_m2));
+                }
+                if self.active_extra_inertia != 0.0 {
+                    parts.push(if furuta {
+                        format!("rotor + hub {:e} kg·m² on the arm", self.active_extra_inertia)
+                    } else {
+                        format!("{:e} kg more at the cart", self.active_extra_inertia)
+                    });
+                }
+            }
+            RigEffect::Tolerances => {
+                let t = &self.tolerances;
+                for (name, v) in [
+                    ("masses", t.mass),
+                    ("lengths", t.length),
+                    ("inertias", t.inertia),
+                    ("k_t", t.torque_constant),
+                    ("R_m", t.resistance),
+                ] {
+                    if v != 0.0 {
+                        parts.push(format!("{name} {}", pct(v)));
+                    }
+                }
+            }
+            RigEffect::Amplifier => {
+                if self.deadband_v != 0.0 {
+                    parts.push(format!("dead band {} V", self.deadband_v));
+                }
+                if self.current_limit_a != 0.0 {
+                    parts.push(format!("current limit {} A", self.current_limit_a));
+                }
+            }
+            RigEffect::AsymmetricCoulomb => {
+                for (name, a) in [(joint, self.coulomb_asymmetry[0]), (passive, self.coulomb_asymmetry[1])] {
+                    if a != 0.0 {
+                        parts.push(format!(
+                            "the {name}'s {} moving positive, {} moving negative",
+                            signed(a),
+                            signed(-a)
+                        ));
+                    }
+                }
+            }
+            RigEffect::Ripple => parts.push(if furuta {
+                format!(
+                    "{:.1} mN·m, period {:.3} rad ({:.0} per turn)",
+                    1e3 * self.ripple_amplitude,
+                    self.ripple_period,
+                    core::f64::consts::TAU / self.ripple_period
+                )
+            } else {
+                format!("{:.2} N, period {:.3} mm", self.ripple_amplitude, 1e3 * self.ripple_period)
+            }),
+            RigEffect::PreSliding => {
+                let unit = if furuta { "N·m/rad" } else { "N/m" };
+                for (name, k, unit) in
+                    [(joint, self.bristle_stiffness[0], unit), (passive, self.bristle_stiffness[1], "N·m/rad")]
+                {
+                    if k != 0.0 {
+                        parts.push(format!("the {name}'s stiffness {k} {unit}"));
+                    }
+                }
+            }
+            RigEffect::Tilt => parts.push(format!(
+                "{} tilted {:.2}° ({} rad), {} drawn per unit",
+                if furuta { "base" } else { "track" },
+                self.tilt_rad.to_degrees(),
+                self.tilt_rad,
+                if furuta { "direction" } else { "slope's sign" }
+            )),
+            RigEffect::EncoderOffset => {
+                // rad or m, shown in mrad or mm.
+                let unit = if furuta { "mrad" } else { "mm" };
+                for (name, e, unit) in
+                    [(joint, self.encoder_offset[0], unit), (passive, self.encoder_offset[1], "mrad")]
+                {
+                    if e != 0.0 {
+                        parts.push(format!("{name} up to ±{:.1} {unit}", 1e3 * e));
+                    }
+                }
+            }
+            RigEffect::Latency => {
+                parts.push(format!("{:.0} % of the commands one period late", 100.0 * self.late_probability))
+            }
+            RigEffect::NominalLabels => {
+                parts.push("the command of the period before through the nominal k_t, k_m, R_m".into())
+            }
+        }
+        Some(parts.join(", "))
+    }
+
+    /// These effects carried over to another system: `to`'s committed configuration with every effect
+    /// switched off that is off here although `from`'s committed configuration has it (an effect `from`
+    /// does not have stays at `to`'s committed magnitude); the unit seed is kept.
+    pub fn carried_to(&self, from: System, to: System) -> Self {
+        let from_full = Self::for_system(from);
+        let mut out = Self { unit_seed: self.unit_seed, ..Self::for_system(to) };
+        for e in RigEffect::ALL {
+            if from_full.is_on(e) && !self.is_on(e) {
+                out.clear(e);
+            }
+        }
+        out
     }
 
     /// Range check; the error names the field.
@@ -755,7 +909,7 @@ mod tests {
         let mut effects = RigEffects::only(System::Furuta, RigEffect::Tolerances);
         let nominal = furuta();
         let AnalyticModel::Furuta(n) = nominal else { unreachable!() };
-        let mut seen = alloc::vec::Vec::new();
+        let mut seen = Vec::new();
         for seed in 0..50 {
             effects.unit_seed = seed;
             let u = RigUnit::draw(&nominal, &effects);
@@ -865,5 +1019,58 @@ mod tests {
         let mut bad = RigEffects::for_system(System::Furuta);
         bad.coulomb_asymmetry[0] = 1.5;
         assert_eq!(bad.validate().unwrap_err().field, "coulomb_asymmetry[0]");
+    }
+
+    #[test]
+    fn every_committed_effect_says_its_magnitude_and_an_absent_one_says_why() {
+        for system in [System::Furuta, System::Cartpole] {
+            let full = RigEffects::for_system(system);
+            for e in RigEffect::ALL {
+                assert!(!e.what().is_empty() && !e.display_name().is_empty());
+                match full.magnitude(e, system) {
+                    Some(m) => {
+                        assert!(!m.is_empty(), "{system:?} {}", e.id());
+                        assert_eq!(e.absent_because(system), None, "{system:?} {} is committed", e.id());
+                    }
+                    None => assert!(e.absent_because(system).is_some(), "{system:?} {} is absent: say why", e.id()),
+                }
+                let mut off = full;
+                off.clear(e);
+                assert_eq!(off.magnitude(e, system), None);
+            }
+        }
+        let f = RigEffects::for_system(System::Furuta);
+        assert_eq!(f.magnitude(RigEffect::Amplifier, System::Furuta).unwrap(), "dead band 0.3 V, current limit 2 A");
+        assert_eq!(
+            f.magnitude(RigEffect::Tilt, System::Furuta).unwrap(),
+            "base tilted 0.75° (0.0131 rad), direction drawn per unit"
+        );
+        let c = RigEffects::for_system(System::Cartpole);
+        assert_eq!(c.magnitude(RigEffect::Amplifier, System::Cartpole).unwrap(), "current limit 4 A");
+        assert_eq!(
+            c.magnitude(RigEffect::EncoderOffset, System::Cartpole).unwrap(),
+            "cart up to ±2.0 mm, pendulum up to ±3.5 mrad"
+        );
+    }
+
+    #[test]
+    fn switched_off_effects_stay_off_on_the_other_system() {
+        let mut f = RigEffects::for_system(System::Furuta);
+        f.unit_seed = 4;
+        f.clear(RigEffect::Amplifier);
+        f.clear(RigEffect::Inertia);
+        let c = f.carried_to(System::Furuta, System::Cartpole);
+        assert_eq!(c.unit_seed, 4);
+        for e in RigEffect::ALL {
+            let expect = e != RigEffect::Amplifier && RigEffects::for_system(System::Cartpole).is_on(e);
+            assert_eq!(c.is_on(e), expect, "{}", e.id());
+        }
+        // Back: the Cartpole has no inertia effect to switch, so the Furuta's comes back committed.
+        let back = c.carried_to(System::Cartpole, System::Furuta);
+        assert!(back.is_on(RigEffect::Inertia) && !back.is_on(RigEffect::Amplifier));
+        assert_eq!(
+            RigEffects::for_system(System::Furuta).carried_to(System::Furuta, System::Cartpole),
+            RigEffects::for_system(System::Cartpole)
+        );
     }
 }
