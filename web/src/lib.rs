@@ -11,7 +11,7 @@
 //! The rest builds for `wasm32` only (so the host's docs do not list it):
 //!
 //! * `render`: the wgpu device, surface and pipelines (`shaders/`).
-//! * `app`, `wiring`, `controls`, `views`, `overlay`, `dom`: the page.
+//! * `app`, `wiring`, `controls`, `rig_toggles`, `views`, `overlay`, `dom`: the page.
 //! * `worker_client`: the page's side of the workers. `storage`, `files`: persistence, import/export.
 
 pub mod plots;
@@ -30,6 +30,8 @@ pub mod files;
 pub mod overlay;
 #[cfg(target_arch = "wasm32")]
 pub mod render;
+#[cfg(target_arch = "wasm32")]
+pub mod rig_toggles;
 #[cfg(target_arch = "wasm32")]
 pub mod storage;
 #[cfg(target_arch = "wasm32")]

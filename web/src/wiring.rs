@@ -252,15 +252,31 @@ fn wire_panel(app: &Shared) -> Result<(), String> {
             .into();
         listen(&el, "change", move |_e: web_sys::Event| {
             let mut app = a.borrow_mut();
-            let mut plant = app.lab.setup().plant;
-            plant.mode = PlantMode::from_id(mode).unwrap_or_default();
-            // Realistic plants carry the one-sample actuation delay of the rig.
-            plant.actuation_delay = plant.mode != PlantMode::Ideal;
-            if plant.mode == PlantMode::Rig && plant.rig.is_off() {
-                // The committed rig of the system (docs/rig-plant.md).
-                plant.rig = lab_core::sim::rig::RigEffects::for_system(plant.system());
+            if let Err(e) = app.lab.set_plant_mode(PlantMode::from_id(mode).unwrap_or_default()) {
+                app.notify(&e.to_string());
             }
-            if let Err(e) = app.lab.set_plant(plant) {
+            app.setup_changed();
+        })?;
+    }
+    // The rig plant's effects: each checkbox switches one, live; the buttons switch them all.
+    let boxes: Vec<_> = app.borrow().panels.rig.inputs().map(|(e, i)| (e, i.clone())).collect();
+    for (effect, input) in boxes {
+        let a = Rc::clone(app);
+        let inp = input.clone();
+        let target: web_sys::EventTarget = input.into();
+        listen(&target, "change", move |_e: web_sys::Event| {
+            let mut app = a.borrow_mut();
+            if let Err(e) = app.lab.set_rig_effect(effect, inp.checked()) {
+                app.notify(&format!("{}: {e}", effect.display_name()));
+            }
+            app.setup_changed();
+        })?;
+    }
+    for (id, on) in [("btn-rig-all-on", true), ("btn-rig-all-off", false)] {
+        let a = Rc::clone(app);
+        listen_id(id, "click", move |_e: web_sys::Event| {
+            let mut app = a.borrow_mut();
+            if let Err(e) = app.lab.set_all_rig_effects(on) {
                 app.notify(&e.to_string());
             }
             app.setup_changed();

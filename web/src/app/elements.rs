@@ -88,4 +88,6 @@ pub struct Panels {
     pub safety: SliderGroup,
     /// Plant parameters.
     pub plant: SliderGroup,
+    /// The `rig` plant's effects.
+    pub rig: crate::rig_toggles::RigToggles,
 }

@@ -7,7 +7,8 @@
 //!
 //! One file per concern, each an `impl App` block:
 //!
-//! * `elements`: the page's elements and the panel's slider groups the app updates.
+//! * `elements`: the page's elements and the panel's slider groups (and the rig plant's effect
+//!   toggles) the app updates.
 //! * `pointer`: what a pointer on the 3D view is doing.
 //! * `notice`: messages to the user (the notice, the error of an action, the storage warning).
 //! * `setup`: the panel, the link and the model choices following the session's setup.
@@ -99,6 +100,7 @@ impl App {
             balance: SliderGroup::build("controls-balance", BALANCE)?,
             safety: SliderGroup::build("controls-safety", SAFETY)?,
             plant: SliderGroup::build("controls-plant", PLANT)?,
+            rig: crate::rig_toggles::RigToggles::build("rig-effects", "rig-toggles")?,
         };
         let plots = Plots::find(&dom::document())?;
         let geometry = Geometry::of(&lab.setup().plant.model);

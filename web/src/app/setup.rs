@@ -25,6 +25,7 @@ impl App {
         self.panels.balance.refresh(&setup);
         self.panels.safety.refresh(&setup);
         self.panels.plant.refresh(&setup);
+        self.panels.rig.refresh(&setup);
         self.el.system.set_value(setup.system.id());
         self.el.model.set_value(setup.model.id());
         self.el.ghost.set_value(setup.ghost.map_or("none", ModelKind::id));

@@ -67,7 +67,7 @@ impl App {
             &format!(
                 "{} · {} plant · {} · {:.1} s{}",
                 s.system.display_name(),
-                if self.lab.setup().plant.is_realistic() { "realistic" } else { "ideal" },
+                self.lab.setup().plant.mode.id(),
                 self.renderer.backend(),
                 s.t_s,
                 if s.running { String::new() } else { " · paused".into() }
