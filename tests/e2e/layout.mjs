@@ -11,7 +11,7 @@ export const VIEWPORTS = [[1280, 800], [1024, 768], [768, 1024], [390, 844]];
 
 // In the page: boxes of the regions and labels, clipped by their scrolling ancestors, and what covers
 // what. Returns a list of problems (empty = fine) and a summary.
-function inspectLayout() {
+export function inspectLayout() {
   const problems = [];
   const vw = window.innerWidth; const vh = window.innerHeight;
   const visible = (el) => {
@@ -82,7 +82,7 @@ function inspectLayout() {
 
 // In the page: every control of the visible pane and the bar can be scrolled into view and is then the
 // element under its own centre (nothing drawn over it).
-function inspectReach() {
+export function inspectReach() {
   const problems = [];
   const controls = [...document.querySelectorAll('header button, header select, #slot-view button, .tabs [role=tab], .pane:not([hidden]) button, .pane:not([hidden]) select, .pane:not([hidden]) input, .pane:not([hidden]) .file-button')]
     // (Controls not displayed at all — the realistic plant's sliders on the ideal plant — are not offered.)

@@ -6,7 +6,7 @@ import { execFileSync } from 'node:child_process';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { serveStatic, launchChromium, openLab, state, waitSimTime, pixelStats, pixelDifference, runTests, assert } from './lib.mjs';
-import { layoutTests } from './layout.mjs';
+import { layoutTests, inspectLayout, inspectReach } from './layout.mjs';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const argv = process.argv.slice(2);
@@ -306,6 +306,114 @@ const tests = [
     assert(st.nonBackground > 0.02, 'cartpole drawn');
     assert(problems.length === 0, problems.join('\n'));
     await page.close();
+  }],
+  ['the rig plant: one toggle per effect, all on; one off rebuilds the plant, travels in the link and survives a system switch; the swing-up still runs', async () => {
+    const { page, problems } = await openLab(browser, server.url);
+    await page.click('#tab-plant');
+    assert(!(await page.isVisible('#rig-effects')), 'no rig toggles on the ideal plant');
+    await page.check('input[name=plant-mode][value=rig]');
+    await page.waitForFunction(() => document.body.dataset.plant === 'rig');
+    assert(await page.isVisible('#rig-effects'), 'the toggles show on the rig plant');
+    const boxes = () => page.$$eval('#rig-toggles input[type=checkbox]', (els) => els.map((e) => ({
+      id: e.dataset.effect, checked: e.checked, disabled: e.disabled, title: e.title, label: e.closest('label').textContent.trim(), on: e.closest('label').dataset.on,
+    })));
+    let b = await boxes();
+    assert(b.length === 10 && b.every((x) => x.checked && !x.disabled && x.on === '1'), `all on by default: ${JSON.stringify(b)}`);
+    const amp = b.find((x) => x.id === 'amplifier');
+    assert(/dead band 0\.3 V/.test(amp.title) && /current limit 2 A/.test(amp.title), `the tooltip says the magnitude: ${amp.title}`);
+    assert(b.every((x) => x.label.length > 3 && x.title.length > 10), 'every toggle has a label and a tooltip');
+    let s = await state(page);
+    assert(s.rigOn.split(',').length === 10, `data-rig-on: ${s.rigOn}`);
+    let rig = JSON.parse(s.rig);
+    assert(rig.deadband_v === 0.3 && rig.current_limit_a === 2 && rig.nominal_labels === true, `the plant's rig: ${s.rig}`);
+    assert(!s.fragment.includes('plant.rig'), `all on is the committed rig, nothing to write: ${s.fragment}`);
+
+    // One effect off: the plant is rebuilt without it, the run goes on from the same state.
+    const t0 = Number(s.t);
+    await page.uncheck('#rig-amplifier');
+    await page.waitForFunction(() => !document.body.dataset.rigOn.split(',').includes('amplifier'));
+    s = await state(page);
+    rig = JSON.parse(s.rig);
+    assert(rig.deadband_v === 0 && rig.current_limit_a === 0 && rig.tilt_rad > 0 && rig.late_probability > 0, `amplifier off, the rest on: ${s.rig}`);
+    assert(s.rigOn.split(',').length === 9 && Number(s.t) >= t0, `${s.rigOn}, t ${t0} → ${s.t}`);
+    assert((await page.getAttribute('label[data-effect=amplifier]', 'data-on')) === '0', 'the label says off');
+    const said = await page.textContent('#txt-rig');
+    assert(/amplifier .* off: .*dead band 0\.3 V/.test(said), `the panel says what was switched: ${said}`);
+    assert(s.fragment.includes('plant.mode=rig') && s.fragment.includes('plant.rig.deadband_v=0') && s.fragment.includes('plant.rig.current_limit_a=0'), `the link carries the toggle: ${s.fragment}`);
+    assert((await page.evaluate(() => location.hash)).includes('plant.rig.deadband_v=0'), 'the URL follows');
+
+    // Nothing breaks: from a reset the energy controller still pumps the pendulum up to E*.
+    await page.evaluate(() => { window.__maxE = 0; const tick = () => { window.__maxE = Math.max(window.__maxE, Number(document.body.dataset.trueEnergy)); requestAnimationFrame(tick); }; tick(); });
+    await page.click('#reset');
+    await page.waitForFunction(() => Number(document.body.dataset.t) < 0.5);
+    await page.evaluate(() => { window.__maxE = 0; });
+    const tr = Number((await state(page)).t);
+    await waitSimTime(page, tr + 6.0);
+    s = await state(page);
+    const maxE = await page.evaluate(() => window.__maxE);
+    console.log(`        rig without the amplifier: max E_p ${(1e3 * maxE).toFixed(2)} mJ of E* ${(1e3 * Number(s.targetEnergy)).toFixed(2)} mJ in 6 s, mode ${s.mode}`);
+    assert(s.mode !== 'stopped' && !s.fault, `the run stopped: ${s.fault}`);
+    assert(maxE > 0.9 * Number(s.targetEnergy), `the swing-up reached only ${maxE} J`);
+
+    // The Cartpole: the same effect stays off; its rig has no unmodelled inertia (disabled, says why).
+    await page.selectOption('#sel-system', 'cartpole');
+    await page.waitForFunction(() => document.body.dataset.system === 'cartpole');
+    s = await state(page);
+    assert(s.plant === 'rig' && !s.rigOn.split(',').includes('amplifier'), `after the switch: ${s.plant}, ${s.rigOn}`);
+    b = await boxes();
+    const inertia = b.find((x) => x.id === 'inertia');
+    assert(inertia.disabled && !inertia.checked && /IP02/.test(inertia.title), `the IP02 has no inertia effect: ${JSON.stringify(inertia)}`);
+    assert(/current limit 4 A/.test(b.find((x) => x.id === 'amplifier').title), 'the tooltips follow the system');
+    assert(JSON.parse(s.rig).ripple_amplitude === 0.15, `the IP02's magnitudes: ${s.rig}`);
+    await page.click('#btn-rig-all-off');
+    await page.waitForFunction(() => document.body.dataset.rigOn === '');
+    assert((await boxes()).every((x) => !x.checked), 'all off');
+    await page.click('#btn-rig-all-on');
+    await page.waitForFunction(() => document.body.dataset.rigOn.split(',').length === 9);
+    await page.uncheck('#rig-tilt');
+    await page.waitForFunction(() => !document.body.dataset.rigOn.split(',').includes('tilt'));
+    await page.selectOption('#sel-system', 'furuta');
+    await page.waitForFunction(() => document.body.dataset.system === 'furuta');
+    s = await state(page);
+    assert(s.rigOn.split(',').includes('inertia') && !s.rigOn.split(',').includes('tilt'), `back on the Furuta: ${s.rigOn}`);
+
+    // The shared link opens the same toggles.
+    await page.click('#btn-share');
+    await page.waitForFunction(() => document.body.dataset.shared);
+    const shared = (await state(page)).shared;
+    const again = await openLab(browser, shared);
+    const s2 = await state(again.page);
+    assert(s2.plant === 'rig' && s2.rigOn === s.rigOn, `through the link: ${s2.plant}, ${s2.rigOn} (${shared})`);
+    assert(!(await again.page.isChecked('#rig-tilt')) && (await again.page.isChecked('#rig-amplifier')), 'the boxes follow the link');
+    // Leaving the rig plant hides the toggles; coming back keeps them.
+    await again.page.click('#tab-plant');
+    await again.page.check('input[name=plant-mode][value=realistic]');
+    await again.page.waitForFunction(() => document.body.dataset.plant === 'realistic');
+    assert(!(await again.page.isVisible('#rig-effects')) && (await state(again.page)).rigOn === '', 'hidden off the rig plant');
+    await again.page.check('input[name=plant-mode][value=rig]');
+    await again.page.waitForFunction(() => document.body.dataset.plant === 'rig');
+    assert((await state(again.page)).rigOn === s.rigOn, 'the toggles survive a visit to another plant');
+    assert(again.problems.length === 0, again.problems.join('\n'));
+    await again.page.close();
+    assert(problems.length === 0, problems.join('\n'));
+    await page.close();
+
+    // Tidy at a desktop and a phone size: no overlaps, every toggle reachable.
+    for (const [width, height] of [[1280, 800], [390, 844]]) {
+      const v = await openLab(browser, `${server.url}#system=furuta&plant.mode=rig&plant.actuation_delay=true&plant.rig.late_probability=0`, { width, height });
+      await v.page.click('#tab-plant');
+      await sleep(100);
+      const l = await v.page.evaluate(inspectLayout);
+      const r = await v.page.evaluate(inspectReach);
+      await v.page.evaluate(() => document.getElementById('rig-effects').scrollIntoView({ block: 'start' }));
+      await sleep(100);
+      fs.writeFileSync(path.join(outDir, `rig-plant-tab-${width}x${height}.png`), await v.page.screenshot());
+      fs.writeFileSync(path.join(outDir, `rig-effects-${width}x${height}.png`), await v.page.locator('#rig-effects').screenshot());
+      assert(!(await v.page.isChecked('#rig-latency')) && (await v.page.isChecked('#rig-tilt')), 'the link sets the toggles');
+      assert(l.problems.length === 0 && r.problems.length === 0, `${width}×${height}:\n${[...l.problems, ...r.problems].slice(0, 20).join('\n')}`);
+      assert(v.problems.length === 0, v.problems.join('\n'));
+      await v.page.close();
+    }
   }],
   ...layoutTests({ browser, server, outDir, dist }),
 ];

@@ -266,8 +266,16 @@ fn wire_panel(app: &Shared) -> Result<(), String> {
         let target: web_sys::EventTarget = input.into();
         listen(&target, "change", move |_e: web_sys::Event| {
             let mut app = a.borrow_mut();
-            if let Err(e) = app.lab.set_rig_effect(effect, inp.checked()) {
-                app.notify(&format!("{}: {e}", effect.display_name()));
+            let on = inp.checked();
+            match app.lab.set_rig_effect(effect, on) {
+                // Said in the panel too (a tooltip does not show on a touch screen).
+                Ok(()) => say_rig(&format!(
+                    "{} {}: {}",
+                    effect.display_name(),
+                    if on { "on" } else { "off" },
+                    crate::rig_toggles::tooltip(effect, app.lab.setup().system)
+                )),
+                Err(e) => app.notify(&format!("{}: {e}", effect.display_name())),
             }
             app.setup_changed();
         })?;
@@ -276,8 +284,13 @@ fn wire_panel(app: &Shared) -> Result<(), String> {
         let a = Rc::clone(app);
         listen_id(id, "click", move |_e: web_sys::Event| {
             let mut app = a.borrow_mut();
-            if let Err(e) = app.lab.set_all_rig_effects(on) {
-                app.notify(&e.to_string());
+            match app.lab.set_all_rig_effects(on) {
+                Ok(()) => say_rig(if on {
+                    "all effects on: the committed rig (docs/rig-plant.md)"
+                } else {
+                    "all effects off: the realistic plant"
+                }),
+                Err(e) => app.notify(&e.to_string()),
             }
             app.setup_changed();
         })?;
@@ -295,6 +308,13 @@ fn wire_panel(app: &Shared) -> Result<(), String> {
         app.setup_changed();
     })?;
     Ok(())
+}
+
+/// The Plant tab's line under the rig toggles: what the last toggle did.
+fn say_rig(text: &str) {
+    if let Ok(el) = dom::by_id::<Element>("txt-rig") {
+        dom::set_text(&el, text);
+    }
 }
 
 fn select_tab(name: &str) {
