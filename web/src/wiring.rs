@@ -252,16 +252,45 @@ fn wire_panel(app: &Shared) -> Result<(), String> {
             .into();
         listen(&el, "change", move |_e: web_sys::Event| {
             let mut app = a.borrow_mut();
-            let mut plant = app.lab.setup().plant;
-            plant.mode = PlantMode::from_id(mode).unwrap_or_default();
-            // Realistic plants carry the one-sample actuation delay of the rig.
-            plant.actuation_delay = plant.mode != PlantMode::Ideal;
-            if plant.mode == PlantMode::Rig && plant.rig.is_off() {
-                // The committed rig of the system (docs/rig-plant.md).
-                plant.rig = lab_core::sim::rig::RigEffects::for_system(plant.system());
-            }
-            if let Err(e) = app.lab.set_plant(plant) {
+            if let Err(e) = app.lab.set_plant_mode(PlantMode::from_id(mode).unwrap_or_default()) {
                 app.notify(&e.to_string());
+            }
+            app.setup_changed();
+        })?;
+    }
+    // The rig plant's effects: each checkbox switches one, live; the buttons switch them all.
+    let boxes: Vec<_> = app.borrow().panels.rig.inputs().map(|(e, i)| (e, i.clone())).collect();
+    for (effect, input) in boxes {
+        let a = Rc::clone(app);
+        let inp = input.clone();
+        let target: web_sys::EventTarget = input.into();
+        listen(&target, "change", move |_e: web_sys::Event| {
+            let mut app = a.borrow_mut();
+            let on = inp.checked();
+            match app.lab.set_rig_effect(effect, on) {
+                // Said in the panel too (a tooltip does not show on a touch screen).
+                Ok(()) => say_rig(&format!(
+                    "{} {}: {}",
+                    effect.display_name(),
+                    if on { "on" } else { "off" },
+                    crate::rig_toggles::tooltip(effect, app.lab.setup().system)
+                )),
+                Err(e) => app.notify(&format!("{}: {e}", effect.display_name())),
+            }
+            app.setup_changed();
+        })?;
+    }
+    for (id, on) in [("btn-rig-all-on", true), ("btn-rig-all-off", false)] {
+        let a = Rc::clone(app);
+        listen_id(id, "click", move |_e: web_sys::Event| {
+            let mut app = a.borrow_mut();
+            match app.lab.set_all_rig_effects(on) {
+                Ok(()) => say_rig(if on {
+                    "all effects on: the committed rig (docs/rig-plant.md)"
+                } else {
+                    "all effects off: the realistic plant"
+                }),
+                Err(e) => app.notify(&e.to_string()),
             }
             app.setup_changed();
         })?;
@@ -279,6 +308,13 @@ fn wire_panel(app: &Shared) -> Result<(), String> {
         app.setup_changed();
     })?;
     Ok(())
+}
+
+/// The Plant tab's line under the rig toggles: what the last toggle did.
+fn say_rig(text: &str) {
+    if let Ok(el) = dom::by_id::<Element>("txt-rig") {
+        dom::set_text(&el, text);
+    }
 }
 
 fn select_tab(name: &str) {
