@@ -5,7 +5,8 @@
 //! it, WebGL2 otherwise). Training and fitting run in a Web Worker (`web/worker`). No mechanics,
 //! learning or control lives here.
 //!
-//! * [`plots`] and [`scene`]: pure geometry (no DOM, no GPU), built and tested on every target.
+//! * [`plots`] and [`scene`]: pure geometry (no DOM, no GPU), re-exported from `lab-web-view`, where
+//!   they are built and tested on every target without wgpu.
 //! * [`worker_protocol`]: the messages between the page and its workers.
 //!
 //! The rest builds for `wasm32` only (so the host's docs do not list it):
@@ -14,8 +15,7 @@
 //! * `app`, `wiring`, `controls`, `rig_toggles`, `views`, `overlay`, `dom`: the page.
 //! * `worker_client`: the page's side of the workers. `storage`, `files`: persistence, import/export.
 
-pub mod plots;
-pub mod scene;
+pub use lab_web_view::{plots, scene};
 pub use lab_worker_protocol as worker_protocol;
 
 #[cfg(target_arch = "wasm32")]

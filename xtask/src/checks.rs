@@ -46,7 +46,7 @@ const STEPS: &[Step] = &[
     Step { name: "test", what: "native tests (cargo test --workspace)", needs: &[] },
     Step {
         name: "wasm-test",
-        what: "wasm-pack test --node core and web (non-DOM logic)",
+        what: "wasm-pack test --node core and web/view (the page's view geometry, without wgpu)",
         needs: &[Need::WasmTarget, Need::WasmBindgen, Need::WasmPack],
     },
     Step {
@@ -225,7 +225,7 @@ fn run_step(tb: &Toolbox, name: &str) -> Result<(), String> {
         }
         "test" => check(cargo(tb, &["test", "--workspace", "--locked"])),
         "wasm-test" => {
-            for krate in ["core", "web"] {
+            for krate in ["core", "web/view"] {
                 let mut c = tb.command("wasm-pack");
                 c.args(["test", "--node", krate]);
                 check(c)?;
