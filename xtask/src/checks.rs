@@ -35,8 +35,8 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "no-std",
-        what: "lab-core builds without std for wasm32 and bare metal (thumbv6m, the RP2040)",
-        needs: &[Need::WasmTarget, Need::FirmwareTarget],
+        what: "lab-core builds without std for wasm32 (for bare metal, thumbv6m, the `firmware` step builds it)",
+        needs: &[Need::WasmTarget],
     },
     Step {
         name: "firmware",
@@ -187,38 +187,24 @@ fn run_step(tb: &Toolbox, name: &str) -> Result<(), String> {
         "core-deps" => core_deps(tb),
         "layers" => layers(),
         "doc" => doc(tb),
-        "no-std" => {
-            check(cargo(
-                tb,
-                &[
-                    "build",
-                    "-p",
-                    "lab-core",
-                    "--lib",
-                    "--target",
-                    "wasm32-unknown-unknown",
-                    "--no-default-features",
-                    "--features",
-                    "libm",
-                    "--locked",
-                ],
-            ))?;
-            check(cargo(
-                tb,
-                &[
-                    "build",
-                    "-p",
-                    "lab-core",
-                    "--lib",
-                    "--target",
-                    "thumbv6m-none-eabi",
-                    "--no-default-features",
-                    "--features",
-                    "libm",
-                    "--locked",
-                ],
-            ))
-        }
+        // Bare metal without std (thumbv6m, the RP2040) is the `firmware` step's proof: the bridge
+        // firmware depends on lab-core with `default-features = false, features = ["libm"]`, the same
+        // feature set as here, and builds it for thumbv6m-none-eabi (issue 16, item 7).
+        "no-std" => check(cargo(
+            tb,
+            &[
+                "build",
+                "-p",
+                "lab-core",
+                "--lib",
+                "--target",
+                "wasm32-unknown-unknown",
+                "--no-default-features",
+                "--features",
+                "libm",
+                "--locked",
+            ],
+        )),
         "firmware" => {
             crate::firmware::build(tb)?;
             crate::firmware::lint(tb)
