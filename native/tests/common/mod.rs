@@ -1,6 +1,16 @@
 //! What the process-level rig tests share.
 
 use std::path::PathBuf;
+use std::sync::{Mutex, MutexGuard};
+
+/// One real-time run at a time across the whole `rig` binary (emulator, host and HIL double pace
+/// themselves in real time, and the tests share two cores with everything else).
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// Hold while a test runs an emulator, a host or the HIL double (a failed test does not poison it).
+pub fn lock() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 /// A scratch directory under the system's temporary directory, removed when the test ends.
 pub struct Scratch(pub PathBuf);

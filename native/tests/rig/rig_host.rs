@@ -8,8 +8,7 @@
 //! millisecond-scale pty jitter. The emulators run with a 100-tick (200 ms) watchdog so that only the host's own
 //! safe stop can explain a safe bridge shortly after a fault.
 
-mod common;
-use common::Scratch;
+use crate::common::{lock, Scratch};
 use lab_core::dataset::Dataset;
 use lab_core::protocol::frame::status;
 use serde_json::Value;
@@ -17,11 +16,7 @@ use std::collections::BTreeMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-/// One emulator-host pair at a time: the tests share two cores with everything else.
-static SERIAL: Mutex<()> = Mutex::new(());
 
 /// Ticks the host may take to react after it can know of a fault (pty and scheduling slack).
 const SLACK_TICKS: u64 = 25;
@@ -33,10 +28,6 @@ fn send_signal(pid: u32, sig: i32) {
     unsafe {
         libc::kill(pid as i32, sig);
     }
-}
-
-fn lock() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 struct Emulator {

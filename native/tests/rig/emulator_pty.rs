@@ -3,6 +3,7 @@
 //! says what it received and did. Timing is never asserted (ptys on these VMs have ms-scale p99): the
 //! checks are on sequence numbers and on what was applied, which the protocol makes deterministic.
 
+use crate::common::lock;
 use lab_core::protocol::frame::{status, Command, Frame};
 use lab_core::protocol::host::{Fault, HostStop, LinkConfig, LinkEvent, Sample};
 use lab_core::protocol::{Decoder, HostLink};
@@ -11,11 +12,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command as Process, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
-
-/// One emulator at a time: the tests share two cores with everything else.
-static SERIAL: Mutex<()> = Mutex::new(());
 
 const FULL_SCALE_MV: i32 = 24_000;
 
@@ -217,7 +214,7 @@ fn duty_for(mv: i16) -> i64 {
 
 #[test]
 fn emulator_applies_each_command_one_tick_later_and_trips_the_watchdog() {
-    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _guard = lock();
     let watchdog = 50u64; // ticks; large so a slow test host cannot trip it by accident
     let emu = Emulator::start("delay", &["--system", "furuta", "--watchdog-periods", &watchdog.to_string()]);
     let mut host = Host::connect(&emu.link, slow_host_config());
@@ -323,7 +320,7 @@ fn emulator_applies_each_command_one_tick_later_and_trips_the_watchdog() {
 
 #[test]
 fn injected_frame_faults_reach_the_host_exactly() {
-    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _guard = lock();
     let emu = Emulator::start("faults", &["--system", "cartpole", "--faults", "drop=5%,corrupt=5%,late=3%,seed=3"]);
     let mut host = Host::connect(&emu.link, slow_host_config());
     let mut seen = BTreeSet::new();
@@ -373,7 +370,7 @@ fn injected_frame_faults_reach_the_host_exactly() {
 
 #[test]
 fn injected_amp_fault_makes_the_next_tick_safe_and_stops_the_host() {
-    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _guard = lock();
     let emu =
         Emulator::start("ampfault", &["--system", "furuta", "--faults", "ampfault@0.3", "--watchdog-periods", "50"]);
     let mut host = Host::connect(&emu.link, slow_host_config());
@@ -409,7 +406,7 @@ fn injected_amp_fault_makes_the_next_tick_safe_and_stops_the_host() {
 
 #[test]
 fn injected_disconnect_is_seen_as_the_port_going_away() {
-    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _guard = lock();
     let emu = Emulator::start("disconnect", &["--system", "furuta", "--faults", "disconnect@0.2"]);
     let mut host = Host::connect(&emu.link, slow_host_config());
     let t0 = Instant::now();
@@ -434,7 +431,7 @@ fn injected_disconnect_is_seen_as_the_port_going_away() {
 
 #[test]
 fn probe_handshakes_streams_and_stops_an_emulated_bridge() {
-    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _guard = lock();
     let emu = Emulator::start("probe", &["--system", "cartpole"]);
     let out = Process::new(env!("CARGO_BIN_EXE_lab-native"))
         .args(["probe", "--periods", "200", "--json", "--device"])
@@ -455,7 +452,7 @@ fn probe_handshakes_streams_and_stops_an_emulated_bridge() {
 
 #[test]
 fn probe_live_shows_the_encoders_counting_as_the_pendulum_swings() {
-    let _guard = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _guard = lock();
     // Powered up with the pendulum held at 2.6 rad and let go: it swings, the arm stays.
     let emu = Emulator::start("probe-live", &["--system", "furuta", "--initial", "0,2.6,0,0"]);
     let out = Process::new(env!("CARGO_BIN_EXE_lab-native"))

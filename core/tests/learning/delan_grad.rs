@@ -1,7 +1,7 @@
 //! Gradient checks of the DeLaN engine against central finite differences in `f64`: the network's
 //! `∂H/∂q` and `∂V/∂q`, and the weight gradient of every loss term separately (natively and in wasm).
 
-mod delan_common;
+use crate::delan_common;
 
 use lab_core::dataset::Dataset;
 use lab_core::delan::config::{

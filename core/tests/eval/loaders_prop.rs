@@ -3,10 +3,10 @@
 //! bytes, arbitrary JSON trees and valid files with one part replaced by an arbitrary tree never
 //! panic, never allocate more than [`ALLOC_BOUND`] beyond a fixed multiple of the input's size, and
 //! either load or give an error that says where (a line, or a field path). Native only (proptest
-//! does not run under wasm-pack); one test function, so the allocation count is this test's alone.
-#![cfg(not(target_arch = "wasm32"))]
+//! does not run under wasm-pack). The allocation count is per thread, so the tests that run beside
+//! this one in the same binary do not count.
 
-mod delan_common;
+use crate::delan_common;
 
 use lab_core::any_model::load_model_file;
 use lab_core::dataset::Dataset;
@@ -17,23 +17,45 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use serde_json::Value;
 use std::alloc::{GlobalAlloc, Layout, System as Sys};
+use std::cell::Cell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Live and peak heap bytes of this test binary.
+/// Counts the heap bytes of the thread inside [`peak_during`] (the test harness runs other tests of
+/// this binary on other threads at the same time: their allocations are not this test's).
 struct Counting;
-static LIVE: AtomicUsize = AtomicUsize::new(0);
-static PEAK: AtomicUsize = AtomicUsize::new(0);
+
+/// One thread's count: whether it is measuring, its live bytes since the measurement started
+/// (negative when it frees what it held before), and the peak of those.
+struct Count {
+    on: Cell<bool>,
+    live: Cell<isize>,
+    peak: Cell<isize>,
+}
+
+thread_local! {
+    // Const-initialised and without a destructor: reading it never allocates, so the allocator may.
+    static COUNT: Count = const { Count { on: Cell::new(false), live: Cell::new(0), peak: Cell::new(0) } };
+}
+
+fn count(delta: isize) {
+    COUNT.with(|c| {
+        if c.on.get() {
+            let now = c.live.get() + delta;
+            c.live.set(now);
+            c.peak.set(c.peak.get().max(now));
+        }
+    });
+}
 
 // SAFETY: forwards to the system allocator; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        let now = LIVE.fetch_add(l.size(), Ordering::Relaxed) + l.size();
-        PEAK.fetch_max(now, Ordering::Relaxed);
+        count(l.size() as isize);
         // SAFETY: the caller's layout, forwarded.
         unsafe { Sys.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        LIVE.fetch_sub(l.size(), Ordering::Relaxed);
+        count(-(l.size() as isize));
         // SAFETY: forwarded as allocated.
         unsafe { Sys.dealloc(p, l) }
     }
@@ -46,12 +68,19 @@ static GLOBAL: Counting = Counting;
 /// limit, 2 M values, is 16 MiB per copy).
 const ALLOC_BOUND: usize = 64 << 20;
 
-/// Run `f` and return the peak heap growth it caused.
+/// Run `f` and return the peak heap growth it caused on this thread.
 fn peak_during<T>(f: impl FnOnce() -> T) -> (T, usize) {
-    let base = LIVE.load(Ordering::Relaxed);
-    PEAK.store(base, Ordering::Relaxed);
+    COUNT.with(|c| {
+        c.live.set(0);
+        c.peak.set(0);
+        c.on.set(true);
+    });
     let out = f();
-    (out, PEAK.load(Ordering::Relaxed).saturating_sub(base))
+    let peak = COUNT.with(|c| {
+        c.on.set(false);
+        c.peak.get()
+    });
+    (out, peak as usize)
 }
 
 /// An error says where: a line, a named field (`field \`x\``), or a field path before the colon.
@@ -164,6 +193,9 @@ fn check_config(text: &str, data: &Dataset<2>) -> Result<(), String> {
 
 #[test]
 fn loaders_never_panic_stay_within_the_allocation_bound_and_say_where() {
+    // The count sees this thread's allocations (else the bound below would hold vacuously).
+    let (block, peak) = peak_during(|| vec![1u8; 1 << 20]);
+    assert!(peak >= block.len(), "the allocation count saw {peak} bytes of a {} byte block", block.len());
     let data = delan_common::furuta_exploration(0.5, 1, 5e-4);
     let mut cfg = TrainConfig { steps: 10, batch_size: 32, ..TrainConfig::default() };
     cfg.architecture.hidden = vec![8, 8];

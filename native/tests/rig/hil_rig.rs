@@ -6,15 +6,11 @@
 //! and a clear message when no HIL library is installed. The double's JSON-lines log (`HIL_SIM_LOG`)
 //! is the witness of what the card was told.
 
-mod common;
-use common::Scratch;
+use crate::common::{lock, Scratch};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::{Mutex, OnceLock};
-
-/// One run at a time: the double paces in real time and the tests share two cores.
-static SERIAL: Mutex<()> = Mutex::new(());
+use std::sync::OnceLock;
 
 /// `target/debug/libhil_sim.so`, built once (`cargo test` builds the workspace's binaries but not a
 /// cdylib's shared object) with the test profile, so it reuses the `lab-core` that `cargo test`
@@ -74,10 +70,6 @@ fn run(dir: &Scratch, args: &[&str], env: &[(&str, &str)]) -> Run {
         stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
         log: text.lines().map(|l| serde_json::from_str(l).expect("a JSON log line")).collect(),
     }
-}
-
-fn lock() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The card holds 0 V with the amplifier off at the end, and the last enable event switched it off.

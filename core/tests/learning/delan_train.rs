@@ -2,7 +2,7 @@
 //! learning-rate changes that keep Adam's moments, AMSGrad, the split by segment, and the model
 //! file (round trip in both precisions; wrong, corrupt or mismatched files give errors naming the field).
 
-mod delan_common;
+use crate::delan_common;
 
 use lab_core::dataset::Dataset;
 use lab_core::delan::config::{SplitConfig, TrainConfig};

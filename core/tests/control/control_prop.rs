@@ -3,7 +3,6 @@
 //! the amplifier is finite, within the limit, 0 V for non-finite input, and never drives the active
 //! joint further beyond its soft wall. Native only (proptest does not run under wasm-pack); the
 //! seeded counterpart that also runs in wasm is in `control.rs`.
-#![cfg(not(target_arch = "wasm32"))]
 
 use lab_core::control::safety::{SafetyAction, SafetyLayer};
 use lab_core::control::{ControlGains, SafeController};

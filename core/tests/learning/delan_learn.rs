@@ -3,7 +3,7 @@
 //! simulated Furuta pendulum with the unchanged energy controller using the learned model. The
 //! heavy tests run natively only; wasm runs a tiny training smoke test.
 
-mod delan_common;
+use crate::delan_common;
 
 use lab_core::delan::config::TrainConfig;
 use lab_core::delan::train::{Serial, Trainer};

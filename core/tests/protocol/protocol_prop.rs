@@ -1,6 +1,5 @@
 //! Property tests of the protocol over arbitrary bytes and frames, and the measured CRC false-accept rate.
 //! Native only (proptest does not run under wasm-pack); the fixed-vector tests are in `protocol.rs`.
-#![cfg(not(target_arch = "wasm32"))]
 
 use lab_core::protocol::bridge::{Output, Readings, DEVICE_FAULTS};
 use lab_core::protocol::decoder::{DecodeError, Decoder};

@@ -1,7 +1,7 @@
 //! Regression tests for the holes found when the lab was tried as a hostile user would (issue 13):
 //! each test is named after the defect it pins, and runs natively and in wasm.
 
-mod delan_common;
+use crate::delan_common;
 
 use lab_core::any_model::load_model_file;
 use lab_core::dataset::Dataset;
