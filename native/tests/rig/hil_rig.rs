@@ -12,19 +12,23 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// `target/debug/libhil_sim.so`, built once (`cargo test` builds the workspace's binaries but not a
-/// cdylib's shared object) with the test profile, so it reuses the `lab-core` that `cargo test`
-/// compiled instead of compiling it again.
+/// `target/debug/libhil_sim.so`, built once with the test profile for the whole workspace's libraries.
+///
+/// `--workspace`, not `-p lab-hil-sim`: Cargo unifies features over the packages it is asked for, and
+/// `-p lab-hil-sim` alone gives `syn`, `serde` and so `lab-core` other features than `cargo test
+/// --workspace` does — a second `lab-core` build (≈ 85 s on a fresh clone's two cores). With
+/// `--workspace` the features are the suite's, and `cargo test --workspace` has already built every
+/// workspace library (the doc tests need them), `libhil_sim.so` included: the call is a no-op then.
 fn hil_sim() -> &'static Path {
     static LIB: OnceLock<PathBuf> = OnceLock::new();
     LIB.get_or_init(|| {
         let exe = PathBuf::from(env!("CARGO_BIN_EXE_lab-native"));
         let dir = exe.parent().expect("target dir").to_path_buf();
         let status = Command::new(env!("CARGO"))
-            .args(["build", "--profile", "test", "-p", "lab-hil-sim", "--lib"])
+            .args(["build", "--profile", "test", "--workspace", "--lib"])
             .env("CARGO_TARGET_DIR", dir.parent().expect("target root"))
             .status()
-            .expect("run cargo build -p lab-hil-sim");
+            .expect("run cargo build --workspace --lib");
         assert!(status.success(), "building the HIL test double failed");
         let lib = dir.parent().unwrap().join("debug/libhil_sim.so");
         assert!(lib.exists(), "{} was not built", lib.display());
