@@ -17,7 +17,7 @@ struct Step {
 const STEPS: &[Step] = &[
     Step { name: "fmt", what: "cargo fmt --check", needs: &[] },
     Step { name: "clippy", what: "clippy -D warnings, native, all targets", needs: &[] },
-    Step { name: "clippy-wasm", what: "clippy -D warnings for wasm32 (lab-core, lab-web)", needs: &[Need::WasmTarget] },
+    Step { name: "clippy-wasm", what: "clippy -D warnings for wasm32 (lab-core, lab-web, lab-web-view)", needs: &[Need::WasmTarget] },
     Step {
         name: "core-deps",
         what: "lab-core's dependency tree has no web-sys/js-sys/wasm-bindgen/wgpu/serialport",
@@ -30,13 +30,13 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "doc",
-        what: "cargo doc --no-deps -D warnings: the workspace, and lab-core/lab-web/worker for wasm32 (a planted broken link must fail first)",
+        what: "cargo doc --no-deps -D warnings: the workspace, and lab-core/lab-web/worker/view for wasm32 (a planted broken link must fail first)",
         needs: &[Need::WasmTarget],
     },
     Step {
         name: "no-std",
-        what: "lab-core builds without std for wasm32 and bare metal (thumbv6m, the RP2040)",
-        needs: &[Need::WasmTarget, Need::FirmwareTarget],
+        what: "lab-core builds without std for wasm32 (for bare metal, thumbv6m, the `firmware` step builds it)",
+        needs: &[Need::WasmTarget],
     },
     Step {
         name: "firmware",
@@ -175,6 +175,8 @@ fn run_step(tb: &Toolbox, name: &str) -> Result<(), String> {
                 "lab-core",
                 "-p",
                 "lab-web",
+                "-p",
+                "lab-web-view",
                 "--target",
                 "wasm32-unknown-unknown",
                 "--all-targets",
@@ -187,38 +189,24 @@ fn run_step(tb: &Toolbox, name: &str) -> Result<(), String> {
         "core-deps" => core_deps(tb),
         "layers" => layers(),
         "doc" => doc(tb),
-        "no-std" => {
-            check(cargo(
-                tb,
-                &[
-                    "build",
-                    "-p",
-                    "lab-core",
-                    "--lib",
-                    "--target",
-                    "wasm32-unknown-unknown",
-                    "--no-default-features",
-                    "--features",
-                    "libm",
-                    "--locked",
-                ],
-            ))?;
-            check(cargo(
-                tb,
-                &[
-                    "build",
-                    "-p",
-                    "lab-core",
-                    "--lib",
-                    "--target",
-                    "thumbv6m-none-eabi",
-                    "--no-default-features",
-                    "--features",
-                    "libm",
-                    "--locked",
-                ],
-            ))
-        }
+        // Bare metal without std (thumbv6m, the RP2040) is the `firmware` step's proof: the bridge
+        // firmware depends on lab-core with `default-features = false, features = ["libm"]`, the same
+        // feature set as here, and builds it for thumbv6m-none-eabi (issue 16, item 7).
+        "no-std" => check(cargo(
+            tb,
+            &[
+                "build",
+                "-p",
+                "lab-core",
+                "--lib",
+                "--target",
+                "wasm32-unknown-unknown",
+                "--no-default-features",
+                "--features",
+                "libm",
+                "--locked",
+            ],
+        )),
         "firmware" => {
             crate::firmware::build(tb)?;
             crate::firmware::lint(tb)
@@ -331,6 +319,8 @@ fn doc(tb: &Toolbox) -> Result<(), String> {
             "lab-web",
             "-p",
             "lab-web-worker",
+            "-p",
+            "lab-web-view",
             "--target",
             "wasm32-unknown-unknown",
             "--locked",

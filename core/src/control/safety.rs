@@ -13,7 +13,7 @@
 //!    `k_w (|q_a| − soft) + d_w max(0, outward speed)` volts (clamped), or with the command if it
 //!    pushes back harder ([`SafetyAction::Wall`]).
 //!
-//! Invariants (property-tested in `core/tests/control_prop.rs` with arbitrary states, commands and
+//! Invariants (property-tested in `core/tests/control/control_prop.rs` with arbitrary states, commands and
 //! adversarial models): the output is finite and within ±limit; it is exactly 0 for a non-finite
 //! command or state; beyond the soft wall it never has the sign of `q_a`; inside the walls a finite
 //! command is only clamped.

@@ -27,7 +27,7 @@
 //! when it has the sign of `α̇ cos α` (the Cartpole's `c_p` is 0; the Furuta's is the small centrifugal
 //! term `−¼ m_p L_p² sin α cos α θ̇²`). So `k_E > 0` multiplies `(E* − E_p)`: with the paper's literal
 //! `(E_p − E*)` — written for `α = 0` hanging — and a positive gain the pendulum would be braked.
-//! `core/tests/control.rs` pins this for both systems.
+//! `core/tests/control/control.rs` pins this for both systems.
 //!
 //! ## From acceleration to volts
 //!

@@ -6,7 +6,7 @@
 //! and the row to record come out ([`Step`]). Time is the frames' sequence number times the period, so
 //! the same session runs against the real rig (the shell `lab-native` owns the port, the clock, the
 //! files, the threads and the signals), against the emulator, or against a simulated plant in
-//! simulated time (`core/tests/rig_session.rs`) — and, later, in the page over Web Serial or on the
+//! simulated time (`core/tests/protocol/rig_session.rs`) — and, later, in the page over Web Serial or on the
 //! bridge.
 //!
 //! Every voltage passes a safety layer: while calibrating one limited to the calibration's push

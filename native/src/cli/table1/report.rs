@@ -245,7 +245,7 @@ mod tests {
     use lab_core::delan::train::Serial;
     use lab_core::eval::table1::Table1Config;
 
-    /// The core test's tiny run (`core/tests/table1.rs`): one cell, Furuta on the realistic plant.
+    /// The core test's tiny run (`core/tests/eval/table1.rs`): one cell, Furuta on the realistic plant.
     fn tiny() -> Table1Config {
         Table1Config::tiny(System::Furuta, PlantMode::Realistic, 5)
     }

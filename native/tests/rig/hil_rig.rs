@@ -6,29 +6,29 @@
 //! and a clear message when no HIL library is installed. The double's JSON-lines log (`HIL_SIM_LOG`)
 //! is the witness of what the card was told.
 
-mod common;
-use common::Scratch;
+use crate::common::{lock, Scratch};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::{Mutex, OnceLock};
+use std::sync::OnceLock;
 
-/// One run at a time: the double paces in real time and the tests share two cores.
-static SERIAL: Mutex<()> = Mutex::new(());
-
-/// `target/debug/libhil_sim.so`, built once (`cargo test` builds the workspace's binaries but not a
-/// cdylib's shared object) with the test profile, so it reuses the `lab-core` that `cargo test`
-/// compiled instead of compiling it again.
+/// `target/debug/libhil_sim.so`, built once with the test profile for the whole workspace's libraries.
+///
+/// `--workspace`, not `-p lab-hil-sim`: Cargo unifies features over the packages it is asked for, and
+/// `-p lab-hil-sim` alone gives `syn`, `serde` and so `lab-core` other features than `cargo test
+/// --workspace` does — a second `lab-core` build (≈ 85 s on a fresh clone's two cores). With
+/// `--workspace` the features are the suite's, and `cargo test --workspace` has already built every
+/// workspace library (the doc tests need them), `libhil_sim.so` included: the call is a no-op then.
 fn hil_sim() -> &'static Path {
     static LIB: OnceLock<PathBuf> = OnceLock::new();
     LIB.get_or_init(|| {
         let exe = PathBuf::from(env!("CARGO_BIN_EXE_lab-native"));
         let dir = exe.parent().expect("target dir").to_path_buf();
         let status = Command::new(env!("CARGO"))
-            .args(["build", "--profile", "test", "-p", "lab-hil-sim", "--lib"])
+            .args(["build", "--profile", "test", "--workspace", "--lib"])
             .env("CARGO_TARGET_DIR", dir.parent().expect("target root"))
             .status()
-            .expect("run cargo build -p lab-hil-sim");
+            .expect("run cargo build --workspace --lib");
         assert!(status.success(), "building the HIL test double failed");
         let lib = dir.parent().unwrap().join("debug/libhil_sim.so");
         assert!(lib.exists(), "{} was not built", lib.display());
@@ -74,10 +74,6 @@ fn run(dir: &Scratch, args: &[&str], env: &[(&str, &str)]) -> Run {
         stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
         log: text.lines().map(|l| serde_json::from_str(l).expect("a JSON log line")).collect(),
     }
-}
-
-fn lock() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The card holds 0 V with the amplifier off at the end, and the last enable event switched it off.
