@@ -35,10 +35,11 @@ pub struct Args {
     #[arg(long, value_parser = parse_system)]
     system: System,
     /// Plant behind the bridge: realistic (the default: it stands in for the rig — stiction, cable
-    /// torque, motor noise and the hard stops / track ends the host's calibration looks for) or ideal
-    /// (exactly the analytic model, no stops: run the host with --skip-calibration; the encoders still
-    /// count in whole counts). The bridge's one-tick delay is the only actuation delay: the plant's own
-    /// is switched off.
+    /// torque, motor noise and the hard stops / track ends the host's calibration looks for), rig (the
+    /// realistic plant plus what a physical unit has that the published model leaves out, one unit per
+    /// `rig.unit_seed` in `--params`: docs/rig-plant.md) or ideal (exactly the analytic model, no stops:
+    /// run the host with --skip-calibration; the encoders still count in whole counts). The bridge's
+    /// one-tick delay is the only actuation delay: the plant's own is switched off.
     #[arg(long, default_value = "realistic", value_parser = parse_mode)]
     plant: PlantMode,
     /// Plant configuration JSON laid over the preset (as `simulate --params`).
