@@ -17,7 +17,7 @@ struct Step {
 const STEPS: &[Step] = &[
     Step { name: "fmt", what: "cargo fmt --check", needs: &[] },
     Step { name: "clippy", what: "clippy -D warnings, native, all targets", needs: &[] },
-    Step { name: "clippy-wasm", what: "clippy -D warnings for wasm32 (lab-core, lab-web)", needs: &[Need::WasmTarget] },
+    Step { name: "clippy-wasm", what: "clippy -D warnings for wasm32 (lab-core, lab-web, lab-web-rig)", needs: &[Need::WasmTarget] },
     Step {
         name: "core-deps",
         what: "lab-core's dependency tree has no web-sys/js-sys/wasm-bindgen/wgpu/serialport",
@@ -175,6 +175,8 @@ fn run_step(tb: &Toolbox, name: &str) -> Result<(), String> {
                 "lab-core",
                 "-p",
                 "lab-web",
+                "-p",
+                "lab-web-rig",
                 "--target",
                 "wasm32-unknown-unknown",
                 "--all-targets",
@@ -331,6 +333,8 @@ fn doc(tb: &Toolbox) -> Result<(), String> {
             "lab-web",
             "-p",
             "lab-web-worker",
+            "-p",
+            "lab-web-rig",
             "--target",
             "wasm32-unknown-unknown",
             "--locked",

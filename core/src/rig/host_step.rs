@@ -348,6 +348,11 @@ impl RigHost {
         self.link.counters()
     }
 
+    /// The `seq` of the latest State frame (what a safe command written from elsewhere answers).
+    pub fn last_seq(&self) -> Option<u32> {
+        self.link.last_seq()
+    }
+
     /// The bridge's identification, once connected.
     pub fn info(&self) -> Option<&Info> {
         self.info.as_ref()

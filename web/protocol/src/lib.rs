@@ -193,3 +193,5 @@ pub fn dataset_from_rows(system: &str, rows: &[f64]) -> Result<lab_core::dataset
         .collect();
     Ok(lab_core::dataset::Dataset { samples, extras: Vec::new(), comments: vec![format!("system={system}")] })
 }
+
+pub mod rig;
