@@ -7,6 +7,7 @@ import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { serveStatic, launchChromium, openLab, state, waitSimTime, pixelStats, pixelDifference, runTests, assert } from './lib.mjs';
 import { layoutTests, inspectLayout, inspectReach } from './layout.mjs';
+import { rigTests } from './rig.mjs';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const argv = process.argv.slice(2);
@@ -416,6 +417,7 @@ const tests = [
     }
   }],
   ...layoutTests({ browser, server, outDir, dist }),
+  ...rigTests({ browser, server, outDir, labNative, tmp }),
 ];
 
 let failed = 1;

@@ -12,6 +12,7 @@
 //!
 //! * `render`: the wgpu device, surface and pipelines (`shaders/`).
 //! * `app`, `wiring`, `controls`, `rig_toggles`, `views`, `overlay`, `dom`: the page.
+//! * `rig_panel`: the Rig tab — the real rig over Web Serial, its loop in the rig worker (`web/rig-worker`).
 //! * `worker_client`: the page's side of the workers. `storage`, `files`: persistence, import/export.
 
 pub mod plots;
@@ -30,6 +31,8 @@ pub mod files;
 pub mod overlay;
 #[cfg(target_arch = "wasm32")]
 pub mod render;
+#[cfg(target_arch = "wasm32")]
+pub mod rig_panel;
 #[cfg(target_arch = "wasm32")]
 pub mod rig_toggles;
 #[cfg(target_arch = "wasm32")]

@@ -68,6 +68,7 @@ pub fn wire(app: &Shared) -> Result<(), String> {
     wire_files(app)?;
     wire_view(app)?;
     wire_keys(app)?;
+    crate::rig_panel::wire(app)?;
     let a = Rc::clone(app);
     let window: web_sys::EventTarget = web_sys::window().ok_or("no window")?.into();
     listen(&window, "hashchange", move |_e: web_sys::Event| {
@@ -196,7 +197,7 @@ fn step_once(app: &mut App) {
 
 fn wire_panel(app: &Shared) -> Result<(), String> {
     // Tabs (arrow keys move between them, as the ARIA tabs pattern says).
-    let tabs = ["control", "plant", "learn", "files"];
+    let tabs = ["control", "plant", "learn", "files", "rig"];
     for (i, name) in tabs.iter().enumerate() {
         listen_id(&format!("tab-{name}"), "click", move |_e: web_sys::Event| select_tab(tabs[i]))?;
         listen_id(&format!("tab-{name}"), "keydown", move |e: KeyboardEvent| {
@@ -318,7 +319,7 @@ fn say_rig(text: &str) {
 }
 
 fn select_tab(name: &str) {
-    for t in ["control", "plant", "learn", "files"] {
+    for t in ["control", "plant", "learn", "files", "rig"] {
         let on = t == name;
         if let Ok(tab) = dom::by_id::<HtmlElement>(&format!("tab-{t}")) {
             let _ = tab.set_attribute("aria-selected", if on { "true" } else { "false" });
@@ -723,6 +724,16 @@ fn wire_keys(app: &Shared) -> Result<(), String> {
     let doc: web_sys::EventTarget = dom::document().into();
     listen(&doc, "keydown", move |e: KeyboardEvent| {
         let key = e.key();
+        // While the rig runs, Space stops it (wherever the focus is).
+        if key == " " {
+            if let Ok(mut app) = a.try_borrow_mut() {
+                if app.rig.is_running() {
+                    e.prevent_default();
+                    app.stop_rig("Space");
+                    return;
+                }
+            }
+        }
         let help: Option<HtmlElement> = dom::by_id("help").ok();
         if key == "Escape" {
             if let Some(h) = &help {

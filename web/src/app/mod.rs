@@ -82,6 +82,8 @@ pub struct App {
     pub capture_png: bool,
     /// The one-click flow, while it runs.
     pub learn_flow: Option<LearnFlow>,
+    /// The Rig tab: the real rig over Web Serial.
+    pub rig: crate::rig_panel::RigPanel,
     last_frame_ms: Option<f64>,
     frame_ms: f64,
     notice_until_ms: f64,
@@ -122,6 +124,7 @@ impl App {
             trials: None,
             capture_png: false,
             learn_flow: None,
+            rig: Default::default(),
             last_frame_ms: None,
             frame_ms: 0.0,
             notice_until_ms: 0.0,
@@ -152,11 +155,12 @@ impl App {
         self.expire_notice();
     }
 
-    /// The workers' messages since the last frame: training, SysID, Table I, in that order.
+    /// The workers' messages since the last frame: training, SysID, Table I, the rig, in that order.
     fn handle_workers(&mut self) {
         self.handle_training();
         self.handle_sysid();
         self.handle_trials();
+        self.handle_rig();
     }
 }
 

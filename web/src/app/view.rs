@@ -48,7 +48,12 @@ impl App {
         let view = element_rect_in_canvas(&self.el.view, &canvas_rect, dpr);
         let s = self.lab.snapshot();
         let led = if s.running { LedPhase::of_run(s.mode == ControlMode::Balance) } else { LedPhase::Idle };
-        let mesh = self.geometry.mesh(s.q, s.ghost_q, led.rgb());
+        // While the rig runs, the view shows the rig's state (no ghost).
+        let (q, ghost_q) = match self.rig.view_q() {
+            Some(q) => (q, None),
+            None => (s.q, s.ghost_q),
+        };
+        let mesh = self.geometry.mesh(q, ghost_q, led.rgb());
         self.plots.build(&self.lab, &self.training.losses, &canvas_rect, dpr);
         let aspect = view.w / view.h.max(1.0);
         self.frame_camera(aspect);
@@ -59,7 +64,7 @@ impl App {
         self.renderer.draw(&mesh, self.camera.clip_from_world(aspect), view, &self.plots.mesh, plot_clip);
         // Where the pendulum's free end is on screen (CSS px in the view), for the tests.
         let (vw, vh) = (view.w / dpr, view.h / dpr);
-        if let Some(p) = self.camera.project(self.geometry.pendulum_segment(s.q).1, vw, vh) {
+        if let Some(p) = self.camera.project(self.geometry.pendulum_segment(q).1, vw, vh) {
             set_data("tip", &format!("{:.1},{:.1},{:.1},{:.1}", p[0], p[1], vw, vh));
         }
         set_data("cameraDistance", &format!("{:.4}", self.camera.distance_m));

@@ -91,12 +91,12 @@ impl Bench {
         let wire = Wire::default();
         let (lp, msgs) = RigLoop::start(plan, wire.clone(), 3, 0);
         let mut b = Self { lp, wire, runner: Runner::new(info(), PlainDevice), now: 0, msgs, seen: 0 };
-        b.to_bridge();
+        b.pass_to_bridge();
         b
     }
 
     /// What the loop wrote since the last call goes to the bridge; its replies come back.
-    fn to_bridge(&mut self) {
+    fn pass_to_bridge(&mut self) {
         let bytes: Vec<u8> = self.wire.bytes.borrow()[self.seen..].to_vec();
         self.seen += bytes.len();
         let mut r = Replies(Vec::new());
@@ -105,7 +105,7 @@ impl Bench {
             let now = self.now;
             let m = self.lp.on_bytes(&r.0, now, || now + 200);
             self.msgs.extend(m);
-            self.to_bridge();
+            self.pass_to_bridge();
         }
     }
 
@@ -113,7 +113,7 @@ impl Bench {
         self.now += 2000;
         let m = self.lp.tick(self.now);
         self.msgs.extend(m);
-        self.to_bridge();
+        self.pass_to_bridge();
         self.runner.begin_tick();
         let readings = Readings::default();
         if let Some((_, wire)) = self.runner.end_tick(&readings, self.now as u32, false) {
@@ -121,7 +121,7 @@ impl Bench {
                 let now = self.now;
                 let m = self.lp.on_bytes(wire.as_bytes(), now, || now + 200);
                 self.msgs.extend(m);
-                self.to_bridge();
+                self.pass_to_bridge();
             }
         }
     }
@@ -162,7 +162,7 @@ fn connects_answers_reports_and_stops_from_the_page_with_the_safe_frames() {
         "the safe command and Stop in the same call: {:?}",
         &frames[n_before..]
     );
-    b.to_bridge();
+    b.pass_to_bridge();
     for _ in 0..5 {
         b.tick(true);
     }

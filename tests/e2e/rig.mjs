@@ -1,0 +1,190 @@
+// The real rig from the page (issue 18), end to end against the emulated QUBE: the page's rig worker
+// speaks the serial protocol through the test relay (rig-relay.mjs) to `lab-native emulate` on a pty.
+import fs from 'node:fs';
+import path from 'node:path';
+import { openLab, state, assert } from './lib.mjs';
+import { startEmulator, stopEmulator, startRelay } from './rig-relay.mjs';
+
+const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+
+/** The emulator's JSON-lines log: its tick records and end event. */
+function readLog(file) {
+  const ticks = [];
+  let end = null;
+  for (const line of fs.readFileSync(file, 'utf8').split('\n')) {
+    if (!line.trim()) continue;
+    let o;
+    try { o = JSON.parse(line); } catch { continue; }
+    if (o.event === 'end') end = o;
+    else if (o.tick !== undefined) ticks.push(o);
+  }
+  return { ticks, end };
+}
+
+/** Fill the Rig tab and press Connect, then Drive (the confirm step). */
+async function drive(page, { limit = 5, calibrate = true, record = false, duration = '', policy = 'swingup' } = {}) {
+  await page.click('#tab-rig');
+  await page.selectOption('#sel-realrig-policy', policy);
+  await page.fill('#inp-realrig-limit', String(limit));
+  await page.fill('#inp-realrig-duration', String(duration));
+  if ((await page.isChecked('#chk-realrig-calibrate')) !== calibrate) await page.click('#chk-realrig-calibrate');
+  if ((await page.isChecked('#chk-realrig-record')) !== record) await page.click('#chk-realrig-record');
+  await page.click('#btn-realrig-connect');
+  await page.waitForSelector('#realrig-confirm:not([hidden])');
+  const said = await page.textContent('#txt-realrig-confirm');
+  assert(said.includes(`${limit.toFixed(1)} V`), `the confirm step names the limit: ${said}`);
+  assert((await state(page)).realRigRunning !== '1', 'nothing runs before the confirmation');
+  await page.click('#btn-realrig-start');
+  await page.waitForFunction(() => document.body.dataset.realRigRunning === '1');
+}
+
+const waitStopped = (page, timeout) =>
+  page.waitForFunction(() => document.body.dataset.realRigStop, null, { timeout });
+
+export function rigTests({ browser, server, outDir, labNative, tmp }) {
+  let relay = null;
+  let pageUrl = null;
+  const emulate = async (name, args) => {
+    const log = path.join(tmp, `emulate-${name}.jsonl`);
+    const emu = await startEmulator(labNative, ['--system', 'furuta', '--log', log, ...args]);
+    relay.relay.target = emu.path;
+    return { emu, log };
+  };
+  const finish = async ({ emu, log }) => {
+    await stopEmulator(emu);
+    return readLog(log);
+  };
+  const open = async () => {
+    if (!relay) {
+      relay = await startRelay();
+      pageUrl = `${server.url}?rig-relay=${encodeURIComponent(relay.url)}`;
+    }
+    return openLab(browser, pageUrl);
+  };
+  const figures = {};
+
+  return [
+    ['rig tab without Web Serial: Connect is disabled and the page says why', async () => {
+      const { page, problems } = await openLab(browser, server.url);
+      await page.click('#tab-rig');
+      const s = await state(page);
+      const said = await page.textContent('#realrig-support');
+      // Headless chromium on http://127.0.0.1 is a secure context; whether it exposes Web Serial
+      // depends on the build: either the button works (the prompt) or the page says why not.
+      if (s.realRigSupport === 'none') {
+        assert(await page.isDisabled('#btn-realrig-connect'), 'Connect is disabled without Web Serial');
+        assert(/Web Serial|secure context/.test(said), `the reason: ${said}`);
+      } else {
+        assert(s.realRigSupport === 'serial' && /1209:0001/.test(said), `${s.realRigSupport}: ${said}`);
+      }
+      console.log(`        this chromium: ${s.realRigSupport} — "${said}"`);
+      assert(problems.length === 0, problems.join('\n'));
+      await page.close();
+    }],
+    ['rig over the test relay: calibrate, swing up and balance with the analytic model, stop with Space', async () => {
+      const run = await emulate('analytic', ['--plant', 'realistic']);
+      const { page, problems } = await open();
+      const t0 = Date.now();
+      await drive(page, { limit: 5, calibrate: true });
+      await page.waitForFunction(() => document.body.dataset.realRigConnected === '1', null, { timeout: 10_000 });
+      await page.waitForFunction(() => document.body.dataset.realRigPhase === 'calibrating', null, { timeout: 10_000 });
+      await page.waitForFunction(() => Number(document.body.dataset.realRigCalStep) >= 2, null, { timeout: 30_000 });
+      fs.writeFileSync(path.join(outDir, 'realrig-calibrating.png'), await page.screenshot());
+      await page.waitForFunction(() => document.body.dataset.realRigPhase === 'running', null, { timeout: 60_000 });
+      const tCal = Date.now();
+      await page.waitForFunction(() => Number(document.body.dataset.realRigBalanceS) > 3, null, { timeout: 40_000 });
+      const tBal = Date.now();
+      const s = await state(page);
+      assert(s.realRigBalancing === '1', `balancing: ${s.realRigBalancing}, mode ${s.realRigMode}`);
+      fs.writeFileSync(path.join(outDir, 'realrig-balancing.png'), await page.screenshot());
+      await page.keyboard.press('Space');
+      await waitStopped(page, 5_000);
+      const e = await state(page);
+      const reason = await page.textContent('#realrig-reason');
+      assert(e.realRigStop === 'stopped' && /Space/.test(reason) && /amplifier off/.test(reason), `${e.realRigStop}: ${reason}`);
+      assert(e.realRigConfirmed === '1', 'the bridge confirmed the stop');
+      const log = await finish(run);
+      const last = log.ticks[log.ticks.length - 1];
+      assert(last && !last.amp && last.duty === 0, `the emulator's last tick: ${JSON.stringify(last)}`);
+      figures.analytic = { p50: Number(e.realRigLatencyP50), p99: Number(e.realRigLatencyP99), max: Number(e.realRigLatencyMax), states: Number(e.realRigStates), missing: Number(e.realRigCmdMissing), late: Number(e.realRigCmdLate), lost: Number(e.realRigLost) };
+      console.log(`        calibrated in ${((tCal - t0) / 1000).toFixed(1)} s, balanced 3 s after ${((tBal - tCal) / 1000).toFixed(1)} s; loop latency p50 ${e.realRigLatencyP50} µs, p99 ${e.realRigLatencyP99} µs, max ${e.realRigLatencyMax} µs over ${e.realRigStates} states; bridge: ${e.realRigCmdMissing} missing, ${e.realRigCmdLate} late; ${e.realRigLost} lost`);
+      assert(problems.length === 0, problems.join('\n'));
+      await page.close();
+    }],
+    ['rig over the test relay: a DeLaN trained in the page swings up, balances and records 30 s into the data set', async () => {
+      const { page, problems } = await open();
+      await page.click('#tab-learn');
+      await page.click('#btn-learn');
+      await page.waitForFunction(() => ['done', 'failed'].includes(document.body.dataset.learn), null, { timeout: 300_000 });
+      const l = await state(page);
+      assert(l.learn === 'done' && l.model === 'delan', `Learn: ${l.learn}, model ${l.model}: ${await page.textContent('#txt-learn')}`);
+      const run = await emulate('delan', ['--plant', 'realistic']);
+      await drive(page, { limit: 5, calibrate: true, record: true, duration: 30 });
+      await page.waitForFunction(() => document.body.dataset.realRigPhase === 'running', null, { timeout: 60_000 });
+      await waitStopped(page, 45_000);
+      await page.waitForFunction(() => document.body.dataset.realRigRecorded, null, { timeout: 5_000 });
+      const s = await state(page);
+      const reason = await page.textContent('#realrig-reason');
+      assert(s.realRigModel === 'delan', `the rig ran ${s.realRigModel}`);
+      assert(s.realRigStop === 'finished', `${s.realRigStop}: ${reason}`);
+      assert(Number(s.realRigBalanceS) > 10, `balanced ${s.realRigBalanceS} s of 30 with DeLaN`);
+      const rows = Number(s.realRigRecorded);
+      assert(rows >= 14_900 && rows <= 15_001, `recorded ${rows} rows in 30 s`);
+      assert(Number(s.dataset) === rows, `the data set has ${s.dataset} samples`);
+      assert(/plant=rig|samples/.test(await page.textContent('#txt-dataset')), 'the data set is shown');
+      fs.writeFileSync(path.join(outDir, 'realrig-delan-recorded.png'), await page.screenshot());
+      const log = await finish(run);
+      const last = log.ticks[log.ticks.length - 1];
+      assert(last && !last.amp, 'the emulator ends with the amplifier off');
+      figures.delan = { p50: Number(s.realRigLatencyP50), p99: Number(s.realRigLatencyP99), max: Number(s.realRigLatencyMax), states: Number(s.realRigStates), missing: Number(s.realRigCmdMissing), late: Number(s.realRigCmdLate) };
+      console.log(`        DeLaN: balanced ${s.realRigBalanceS} s of 30; ${rows} rows recorded; loop latency p50 ${s.realRigLatencyP50} µs, p99 ${s.realRigLatencyP99} µs; bridge: ${s.realRigCmdMissing} missing, ${s.realRigCmdLate} late`);
+      assert(problems.length === 0, problems.join('\n'));
+      await page.close();
+    }],
+    ['rig over the test relay: the stop button, a hidden tab and every emulator fault end in the safe state with the reason on screen', async () => {
+      const { page, problems } = await open();
+      const cases = [
+        ['stop button', [], async () => { await sleep(1500); await page.click('#btn-realrig-stop'); }, /stop button/, ['stopped']],
+        ['hidden tab', [], async () => {
+          await sleep(1500);
+          await page.evaluate(() => { Object.defineProperty(document, 'hidden', { value: true, configurable: true }); document.dispatchEvent(new Event('visibilitychange')); });
+        }, /hidden/, ['stopped']],
+        ['drop', ['--faults', 'drop=100%@1.5'], null, /State frame|no State|silent|timeout/i, ['timeout']],
+        ['corrupt', ['--faults', 'corrupt=100%@1.5'], null, /bad|undecodable|segments|CRC/i, ['bad-frames']],
+        ['late', ['--faults', 'late=100%:15@1.5'], null, /./, ['timeout', 'device-fault']],
+        ['drop-cmd', ['--faults', 'drop-cmd=100%@1.5'], null, /watchdog/i, ['device-fault']],
+        ['disconnect', ['--faults', 'disconnect@1.5'], null, /port went away|disconnect|gone/i, ['disconnected']],
+        ['silence', ['--faults', 'silence@1.5'], null, /State frame|silent|timeout/i, ['timeout']],
+        ['stall', ['--faults', 'stall@1.5'], null, /stall/i, ['device-fault']],
+        ['ampfault', ['--faults', 'ampfault@1.5'], null, /amp-fault/i, ['device-fault']],
+        ['deaf', ['--faults', 'deaf@1.5'], null, /watchdog/i, ['device-fault']],
+      ];
+      const lines = [];
+      for (const [name, args, act, want, codes] of cases) {
+        const run = await emulate(name.replace(/ /g, '-'), ['--plant', 'ideal', ...args]);
+        await drive(page, { limit: 5, calibrate: false });
+        await page.waitForFunction(() => document.body.dataset.realRigPhase === 'running', null, { timeout: 10_000 });
+        if (act) await act();
+        await waitStopped(page, 15_000);
+        const s = await state(page);
+        const reason = await page.textContent('#realrig-reason');
+        const visible = await page.isVisible('#realrig-reason');
+        const log = await finish(run);
+        const last = log.ticks[log.ticks.length - 1];
+        const safe = name === 'disconnect' || (last && !last.amp && last.duty === 0);
+        lines.push(`${name}: ${s.realRigStop} — ${reason}`);
+        assert(codes.includes(s.realRigStop), `${name}: stopped as ${s.realRigStop}: ${reason}`);
+        assert(visible && want.test(reason), `${name}: the reason on screen: ${reason}`);
+        assert(safe, `${name}: the emulator's last tick drives: ${JSON.stringify(last)}`);
+        if (name === 'ampfault') fs.writeFileSync(path.join(outDir, 'realrig-fault-ampfault.png'), await page.screenshot());
+        if (name === 'hidden tab') await page.evaluate(() => { delete document.hidden; });
+      }
+      console.log(`        ${lines.join('\n        ')}`);
+      assert(problems.length === 0, problems.join('\n'));
+      await page.close();
+      if (figures.analytic) fs.writeFileSync(path.join(outDir, 'realrig-timing.json'), JSON.stringify(figures, null, 2));
+      await relay.close();
+      relay = null;
+    }],
+  ];
+}
