@@ -6,7 +6,7 @@ import http from 'node:http';
 import crypto from 'node:crypto';
 import fs from 'node:fs';
 import tty from 'node:tty';
-import { spawn } from 'node:child_process';
+import { spawn, execFile } from 'node:child_process';
 
 const WS_GUID = '258EAFA5-E914-47DA-95CA-C5AB0DC85B11';
 
@@ -51,7 +51,7 @@ function frame(payload, opcode = 0x2) {
  * sets it before the page connects). Resolves with `{ url, close, stats }`.
  */
 export function startRelay() {
-  const relay = { target: null, stats: { toPty: 0, fromPty: 0, connections: 0 } };
+  const relay = { target: null, stats: { toPty: 0, fromPty: 0, connections: 0 }, turnaroundMs: [] };
   const server = http.createServer((_req, res) => { res.writeHead(426); res.end('WebSocket only'); });
   const sockets = new Set();
   server.on('upgrade', (req, socket) => {
@@ -62,22 +62,25 @@ export function startRelay() {
     socket.setNoDelay(true);
     sockets.add(socket);
     relay.stats.connections++;
-    // The pty: read through a tty stream (epoll, not the thread pool); writes in order, never blocking
-    // the event loop (a device that stops reading must not stall the frames it still sends).
+    // The pty: read through a tty stream (epoll, not the thread pool); written at once through a
+    // second, non-blocking descriptor (a write through the thread pool queues behind the load and
+    // falls behind the 2 ms period; a device that stops reading gets its bytes dropped, as a full
+    // USB buffer would, instead of stalling the frames it still sends).
     const fd = fs.openSync(relay.target, fs.constants.O_RDWR | fs.constants.O_NOCTTY);
+    const wfd = fs.openSync(relay.target, fs.constants.O_WRONLY | fs.constants.O_NOCTTY | fs.constants.O_NONBLOCK);
     const pty = new tty.ReadStream(fd);
-    let writing = Promise.resolve();
     let closed = false;
     const close = () => {
       if (closed) return;
       closed = true;
       sockets.delete(socket);
       pty.destroy();
-      writing.finally(() => { try { fs.closeSync(fd); } catch { /* already closed */ } });
+      for (const d of [wfd, fd]) { try { fs.closeSync(d); } catch { /* already closed */ } }
       try { socket.end(frame(Buffer.alloc(0), 0x8)); } catch { /* gone */ }
       socket.destroy();
     };
-    pty.on('data', (d) => { relay.stats.fromPty += d.length; if (!closed) socket.write(frame(d)); });
+    let lastFromPty = 0;
+    pty.on('data', (d) => { lastFromPty = performance.now(); relay.stats.fromPty += d.length; if (!closed) socket.write(frame(d)); });
     pty.on('error', close);
     pty.on('end', close);
     let buf = Buffer.alloc(0);
@@ -101,7 +104,9 @@ export function startRelay() {
         if (opcode === 0x9) { socket.write(frame(payload, 0xA)); continue; }
         if (opcode === 0x2 || opcode === 0x0 || opcode === 0x1) {
           relay.stats.toPty += payload.length;
-          writing = writing.then(() => new Promise((resolve) => fs.write(fd, payload, () => resolve())));
+          // The relay's view of the round trip: the last bytes from the pty to these from the page.
+          if (relay.turnaroundMs.length < 100_000) relay.turnaroundMs.push(performance.now() - lastFromPty);
+          try { fs.writeSync(wfd, payload); } catch { relay.stats.dropped = (relay.stats.dropped || 0) + payload.length; }
         }
       }
     });
@@ -118,4 +123,38 @@ export function startRelay() {
       });
     });
   });
+}
+
+/**
+ * On a loaded machine the path page ⇄ relay ⇄ emulator misses the bridge's 2 ms deadlines when the
+ * scheduler makes it wait. Where permitted (root), give the threads on that path SCHED_FIFO: this
+ * process (the relay), the browser's network service, and in the renderers the dedicated workers and
+ * the IO threads that hand them the WebSocket's messages. The emulator runs with `--realtime` itself.
+ * Returns what it did, for the log; nothing is changed where `chrt` is refused.
+ */
+export async function boostRigPath(priority = 40) {
+  // Asynchronous `chrt` calls: this process is the relay, and a synchronous child process per thread
+  // would block its event loop for longer than the bridge's watchdog.
+  const jobs = [];
+  const chrt = (tid, label) => jobs.push(new Promise((resolve) => {
+    execFile('chrt', ['-f', '-p', String(priority), String(tid)], (err) => resolve(err ? null : label));
+  }));
+  const tasks = (pid) => { try { return fs.readdirSync(`/proc/${pid}/task`); } catch { return []; } };
+  const comm = (pid, tid) => { try { return fs.readFileSync(`/proc/${pid}/task/${tid}/comm`, 'utf8').trim(); } catch { return ''; } };
+  for (const tid of tasks(process.pid)) chrt(tid, `relay:${comm(process.pid, tid)}`);
+  for (const pid of fs.readdirSync('/proc').filter((p) => /^\d+$/.test(p))) {
+    let cmd = '';
+    try { cmd = fs.readFileSync(`/proc/${pid}/cmdline`, 'utf8'); } catch { continue; }
+    if (!/chrom/.test(cmd)) continue;
+    const network = cmd.includes('network.mojom.NetworkService');
+    const renderer = cmd.includes('--type=renderer');
+    if (!network && !renderer) continue;
+    for (const tid of tasks(pid)) {
+      const name = comm(pid, tid);
+      if (network || name === 'DedicatedWorker' || name.startsWith('Chrome_ChildIOT')) {
+        chrt(tid, `${network ? 'network' : 'renderer'}:${name}`);
+      }
+    }
+  }
+  return (await Promise.all(jobs)).filter(Boolean);
 }

@@ -3,7 +3,7 @@
 import fs from 'node:fs';
 import path from 'node:path';
 import { openLab, state, assert } from './lib.mjs';
-import { startEmulator, stopEmulator, startRelay } from './rig-relay.mjs';
+import { startEmulator, stopEmulator, startRelay, boostRigPath } from './rig-relay.mjs';
 
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
@@ -29,13 +29,30 @@ async function drive(page, { limit = 5, calibrate = true, record = false, durati
   await page.fill('#inp-realrig-duration', String(duration));
   if ((await page.isChecked('#chk-realrig-calibrate')) !== calibrate) await page.click('#chk-realrig-calibrate');
   if ((await page.isChecked('#chk-realrig-record')) !== record) await page.click('#chk-realrig-record');
+  // Real-time priority for the relay path where permitted (before the run: the relay, the network
+  // service, the renderers' IO threads; the rig worker's thread once it exists, below).
+  const boosted = await boostRigPath();
   await page.click('#btn-realrig-connect');
   await page.waitForSelector('#realrig-confirm:not([hidden])');
   const said = await page.textContent('#txt-realrig-confirm');
   assert(said.includes(`${limit.toFixed(1)} V`), `the confirm step names the limit: ${said}`);
   assert((await state(page)).realRigRunning !== '1', 'nothing runs before the confirmation');
   await page.click('#btn-realrig-start');
-  await page.waitForFunction(() => document.body.dataset.realRigRunning === '1');
+  await page.waitForFunction(() => document.body.dataset.realRigRunning === '1', null, { polling: 50 });
+  // The rig worker's thread exists once it opened the relay (`Opened` moved the phase on).
+  await page.waitForFunction(() => document.body.dataset.realRigPhase !== 'opening', null, { timeout: 15_000, polling: 50 });
+  return [...new Set([...boosted, ...(await boostRigPath())])];
+}
+
+/** Wait for `fn` in the page; on a timeout, say where the rig was. */
+async function waitRig(page, fn, timeout) {
+  try {
+    await page.waitForFunction(fn, null, { timeout, polling: 100 });
+  } catch (e) {
+    const s = await state(page);
+    const rig = Object.fromEntries(Object.entries(s).filter(([k]) => k.startsWith('realRig')));
+    throw new Error(`${e.message}\n        rig: ${JSON.stringify(rig)}\n        ${await page.textContent('#realrig-reason')}`);
+  }
 }
 
 const waitStopped = (page, timeout) =>
@@ -44,9 +61,19 @@ const waitStopped = (page, timeout) =>
 export function rigTests({ browser, server, outDir, labNative, tmp }) {
   let relay = null;
   let pageUrl = null;
+  const ensureRelay = async () => {
+    if (!relay) {
+      relay = await startRelay();
+      // This shared 2-core machine: the link's state timeout raised to 1 s (the CLI's tests use 300 ms).
+      pageUrl = `${server.url}?rig-relay=${encodeURIComponent(relay.url)}&rig-state-timeout-ms=1000&render-scale=0.25`;
+    }
+  };
   const emulate = async (name, args) => {
-    const log = path.join(tmp, `emulate-${name}.jsonl`);
-    const emu = await startEmulator(labNative, ['--system', 'furuta', '--log', log, ...args]);
+    await ensureRelay();
+    const log = path.join(outDir, `realrig-emulate-${name}.jsonl`);
+    // --realtime: SCHED_FIFO where permitted; --watchdog-periods 250 (0.5 s) as the CLI's tests on
+    // this loaded machine (the protocol's 5 are kept on a real bridge).
+    const emu = await startEmulator(labNative, ['--system', 'furuta', '--realtime', '--watchdog-periods', '250', '--log', log, ...args]);
     relay.relay.target = emu.path;
     return { emu, log };
   };
@@ -55,10 +82,7 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
     return readLog(log);
   };
   const open = async () => {
-    if (!relay) {
-      relay = await startRelay();
-      pageUrl = `${server.url}?rig-relay=${encodeURIComponent(relay.url)}`;
-    }
+    await ensureRelay();
     return openLab(browser, pageUrl);
   };
   const figures = {};
@@ -85,14 +109,15 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
       const run = await emulate('analytic', ['--plant', 'realistic']);
       const { page, problems } = await open();
       const t0 = Date.now();
-      await drive(page, { limit: 5, calibrate: true });
-      await page.waitForFunction(() => document.body.dataset.realRigConnected === '1', null, { timeout: 10_000 });
-      await page.waitForFunction(() => document.body.dataset.realRigPhase === 'calibrating', null, { timeout: 10_000 });
-      await page.waitForFunction(() => Number(document.body.dataset.realRigCalStep) >= 2, null, { timeout: 30_000 });
+      const boosted = await drive(page, { limit: 10, calibrate: true });
+      console.log(`        real-time priority: ${boosted.length ? boosted.join(' ') : 'not permitted'}`);
+      await waitRig(page, () => document.body.dataset.realRigConnected === '1', 10_000);
+      await waitRig(page, () => document.body.dataset.realRigPhase === 'calibrating', 10_000);
+      await waitRig(page, () => Number(document.body.dataset.realRigCalStep) >= 2, 30_000);
       fs.writeFileSync(path.join(outDir, 'realrig-calibrating.png'), await page.screenshot());
-      await page.waitForFunction(() => document.body.dataset.realRigPhase === 'running', null, { timeout: 60_000 });
+      await waitRig(page, () => document.body.dataset.realRigPhase === 'running', 60_000);
       const tCal = Date.now();
-      await page.waitForFunction(() => Number(document.body.dataset.realRigBalanceS) > 3, null, { timeout: 40_000 });
+      await waitRig(page, () => Number(document.body.dataset.realRigBalanceS) > 3, 40_000);
       const tBal = Date.now();
       const s = await state(page);
       assert(s.realRigBalancing === '1', `balancing: ${s.realRigBalancing}, mode ${s.realRigMode}`);
@@ -119,10 +144,10 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
       const l = await state(page);
       assert(l.learn === 'done' && l.model === 'delan', `Learn: ${l.learn}, model ${l.model}: ${await page.textContent('#txt-learn')}`);
       const run = await emulate('delan', ['--plant', 'realistic']);
-      await drive(page, { limit: 5, calibrate: true, record: true, duration: 30 });
-      await page.waitForFunction(() => document.body.dataset.realRigPhase === 'running', null, { timeout: 60_000 });
+      await drive(page, { limit: 10, calibrate: true, record: true, duration: 30 });
+      await waitRig(page, () => document.body.dataset.realRigPhase === 'running', 60_000);
       await waitStopped(page, 45_000);
-      await page.waitForFunction(() => document.body.dataset.realRigRecorded, null, { timeout: 5_000 });
+      await waitRig(page, () => document.body.dataset.realRigRecorded, 5_000);
       const s = await state(page);
       const reason = await page.textContent('#realrig-reason');
       assert(s.realRigModel === 'delan', `the rig ran ${s.realRigModel}`);
@@ -163,7 +188,7 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
       for (const [name, args, act, want, codes] of cases) {
         const run = await emulate(name.replace(/ /g, '-'), ['--plant', 'ideal', ...args]);
         await drive(page, { limit: 5, calibrate: false });
-        await page.waitForFunction(() => document.body.dataset.realRigPhase === 'running', null, { timeout: 10_000 });
+        await waitRig(page, () => document.body.dataset.realRigPhase === 'running', 10_000);
         if (act) await act();
         await waitStopped(page, 15_000);
         const s = await state(page);

@@ -99,11 +99,18 @@ impl Drop for RigClient {
     }
 }
 
-/// `?rig-relay=ws://…`: the tests' relay (only a `ws://127.0.0.1` or `ws://localhost` URL).
-fn relay_url() -> Option<String> {
+/// A query parameter of the page, decoded.
+fn query(name: &str) -> Option<String> {
     let search = web_sys::window()?.location().search().ok()?;
-    let v = search.trim_start_matches('?').split('&').find_map(|kv| kv.strip_prefix("rig-relay="))?;
-    let v = js_sys::decode_uri_component(v).ok()?.as_string()?;
+    let prefix = format!("{name}=");
+    let v = search.trim_start_matches('?').split('&').find_map(|kv| kv.strip_prefix(prefix.as_str()))?;
+    js_sys::decode_uri_component(v).ok()?.as_string()
+}
+
+/// `?rig-relay=ws://…`: the tests' relay (only a `ws://127.0.0.1` or `ws://localhost` URL).
+/// With it, `?rig-state-timeout-ms=MS` raises the link's state timeout (a loaded test machine).
+fn relay_url() -> Option<String> {
+    let v = query("rig-relay")?;
     (v.starts_with("ws://127.0.0.1:") || v.starts_with("ws://localhost:")).then_some(v)
 }
 
@@ -323,6 +330,7 @@ impl App {
             duration_s,
             record,
             seed: setup.seed,
+            state_timeout_ms: relay_url().and(query("rig-state-timeout-ms")).and_then(|v| v.parse::<f64>().ok()),
         };
         let client = RigClient::spawn()?;
         client.send(&request)?;

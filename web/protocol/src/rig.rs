@@ -50,6 +50,10 @@ pub enum RigRequest {
         record: bool,
         /// The excite policy's seed.
         seed: u64,
+        /// The browser tests only (with the relay): no State frame for this long stops the run (ms;
+        /// the protocol's 20 ms when `None`), as `lab-native --state-timeout-ms` on a loaded machine.
+        #[serde(default)]
+        state_timeout_ms: Option<f64>,
     },
     /// Stop now: 0 V with the amplifier off, then Stop.
     Stop {

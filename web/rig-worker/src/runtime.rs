@@ -61,6 +61,7 @@ pub fn plan(request: &RigRequest) -> Result<StartPlan, String> {
         duration_s,
         record,
         seed,
+        state_timeout_ms,
     } = request
     else {
         return Err("not a start request".into());
@@ -90,9 +91,16 @@ pub fn plan(request: &RigRequest) -> Result<StartPlan, String> {
     }
     let exploration = ExplorationSettings { seed: *seed, ..ExplorationSettings::for_system(system) };
     exploration.validate().map_err(|e| format!("exploration settings: {e}"))?;
+    let mut link = LinkConfig::default();
+    if let Some(ms) = state_timeout_ms {
+        if !(ms.is_finite() && *ms >= 1.0 && *ms <= 5000.0) {
+            return Err(format!("the state timeout must be in [1, 5000] ms, got {ms}"));
+        }
+        link.state_timeout_us = (*ms * 1000.0) as u64;
+    }
     Ok(StartPlan {
         settings: RunSettings {
-            link: LinkConfig::default(),
+            link,
             system,
             gains,
             policy,

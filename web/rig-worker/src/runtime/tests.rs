@@ -73,6 +73,7 @@ fn start_request() -> RigRequest {
         duration_s: None,
         record: true,
         seed: 1,
+        state_timeout_ms: None,
     }
 }
 
