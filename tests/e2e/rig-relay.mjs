@@ -132,7 +132,7 @@ export function startRelay() {
  * the IO threads that hand them the WebSocket's messages. The emulator runs with `--realtime` itself.
  * Returns what it did, for the log; nothing is changed where `chrt` is refused.
  */
-export async function boostRigPath(priority = 40) {
+export async function boostRigPath({ priority = 40, workersOnly = false } = {}) {
   // Asynchronous `chrt` calls: this process is the relay, and a synchronous child process per thread
   // would block its event loop for longer than the bridge's watchdog.
   const jobs = [];
@@ -141,17 +141,17 @@ export async function boostRigPath(priority = 40) {
   }));
   const tasks = (pid) => { try { return fs.readdirSync(`/proc/${pid}/task`); } catch { return []; } };
   const comm = (pid, tid) => { try { return fs.readFileSync(`/proc/${pid}/task/${tid}/comm`, 'utf8').trim(); } catch { return ''; } };
-  for (const tid of tasks(process.pid)) chrt(tid, `relay:${comm(process.pid, tid)}`);
+  if (!workersOnly) for (const tid of tasks(process.pid)) chrt(tid, `relay:${comm(process.pid, tid)}`);
   for (const pid of fs.readdirSync('/proc').filter((p) => /^\d+$/.test(p))) {
     let cmd = '';
     try { cmd = fs.readFileSync(`/proc/${pid}/cmdline`, 'utf8'); } catch { continue; }
     if (!/chrom/.test(cmd)) continue;
     const network = cmd.includes('network.mojom.NetworkService');
     const renderer = cmd.includes('--type=renderer');
-    if (!network && !renderer) continue;
+    if ((!network || workersOnly) && !renderer) continue;
     for (const tid of tasks(pid)) {
       const name = comm(pid, tid);
-      if (network || name === 'DedicatedWorker' || name.startsWith('Chrome_ChildIOT')) {
+      if (name === 'DedicatedWorker' || (!workersOnly && (network || name.startsWith('Chrome_ChildIOT')))) {
         chrt(tid, `${network ? 'network' : 'renderer'}:${name}`);
       }
     }

@@ -16,10 +16,12 @@ function readLog(file) {
     let o;
     try { o = JSON.parse(line); } catch { continue; }
     if (o.event === 'end') end = o;
-    else if (o.tick !== undefined) ticks.push(o);
+    else if (o.fate !== undefined) ticks.push(o);
   }
   return { ticks, end };
 }
+
+const boostedPages = new WeakSet();
 
 /** Fill the Rig tab and press Connect, then Drive (the confirm step). */
 async function drive(page, { limit = 5, calibrate = true, record = false, duration = '', policy = 'swingup' } = {}) {
@@ -31,7 +33,8 @@ async function drive(page, { limit = 5, calibrate = true, record = false, durati
   if ((await page.isChecked('#chk-realrig-record')) !== record) await page.click('#chk-realrig-record');
   // Real-time priority for the relay path where permitted (before the run: the relay, the network
   // service, the renderers' IO threads; the rig worker's thread once it exists, below).
-  const boosted = await boostRigPath();
+  const boosted = boostedPages.has(page) ? [] : await boostRigPath();
+  boostedPages.add(page);
   await page.click('#btn-realrig-connect');
   await page.waitForSelector('#realrig-confirm:not([hidden])');
   const said = await page.textContent('#txt-realrig-confirm');
@@ -41,7 +44,7 @@ async function drive(page, { limit = 5, calibrate = true, record = false, durati
   await page.waitForFunction(() => document.body.dataset.realRigRunning === '1', null, { polling: 50 });
   // The rig worker's thread exists once it opened the relay (`Opened` moved the phase on).
   await page.waitForFunction(() => document.body.dataset.realRigPhase !== 'opening', null, { timeout: 15_000, polling: 50 });
-  return [...new Set([...boosted, ...(await boostRigPath())])];
+  return [...new Set([...boosted, ...(await boostRigPath({ workersOnly: true }))])];
 }
 
 /** Wait for `fn` in the page; on a timeout, say where the rig was. */
@@ -178,7 +181,7 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
         ['corrupt', ['--faults', 'corrupt=100%@1.5'], null, /bad|undecodable|segments|CRC/i, ['bad-frames']],
         ['late', ['--faults', 'late=100%:15@1.5'], null, /./, ['timeout', 'device-fault']],
         ['drop-cmd', ['--faults', 'drop-cmd=100%@1.5'], null, /watchdog/i, ['device-fault']],
-        ['disconnect', ['--faults', 'disconnect@1.5'], null, /port went away|disconnect|gone/i, ['disconnected']],
+        ['disconnect', ['--faults', 'disconnect@1.5'], null, /went away|disconnect/i, ['disconnected']],
         ['silence', ['--faults', 'silence@1.5'], null, /State frame|silent|timeout/i, ['timeout']],
         ['stall', ['--faults', 'stall@1.5'], null, /stall/i, ['device-fault']],
         ['ampfault', ['--faults', 'ampfault@1.5'], null, /amp-fault/i, ['device-fault']],
@@ -186,6 +189,7 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
       ];
       const lines = [];
       for (const [name, args, act, want, codes] of cases) {
+        const t0 = Date.now();
         const run = await emulate(name.replace(/ /g, '-'), ['--plant', 'ideal', ...args]);
         await drive(page, { limit: 5, calibrate: false });
         await waitRig(page, () => document.body.dataset.realRigPhase === 'running', 10_000);
@@ -197,7 +201,7 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
         const log = await finish(run);
         const last = log.ticks[log.ticks.length - 1];
         const safe = name === 'disconnect' || (last && !last.amp && last.duty === 0);
-        lines.push(`${name}: ${s.realRigStop} — ${reason}`);
+        lines.push(`${name} (${((Date.now() - t0) / 1000).toFixed(1)} s): ${s.realRigStop} — ${reason}`);
         assert(codes.includes(s.realRigStop), `${name}: stopped as ${s.realRigStop}: ${reason}`);
         assert(visible && want.test(reason), `${name}: the reason on screen: ${reason}`);
         assert(safe, `${name}: the emulator's last tick drives: ${JSON.stringify(last)}`);

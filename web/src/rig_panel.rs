@@ -218,7 +218,9 @@ impl App {
                     self.show_rig_status(&status);
                     let how = match (sent, confirmed) {
                         (_, true) => "0 V, amplifier off, stop confirmed by the bridge",
-                        (true, false) => "0 V, amplifier off sent; the bridge did not confirm (its watchdog is the backstop)",
+                        (true, false) => {
+                            "0 V, amplifier off sent; the bridge did not confirm (its watchdog is the backstop)"
+                        }
                         (false, _) => "nothing could be sent: the bridge's watchdog switched the amplifier off",
                     };
                     self.rig_stopped(&code, &format!("Stopped: {reason} ({how})."));
@@ -226,7 +228,13 @@ impl App {
                 }
                 RigResponse::Error { message } => {
                     let was = self.rig.running;
-                    self.rig_stopped("error", &format!("Stopped: {message}{}", if was { " (the bridge's watchdog switched the amplifier off)" } else { "" }));
+                    self.rig_stopped(
+                        "error",
+                        &format!(
+                            "Stopped: {message}{}",
+                            if was { " (the bridge's watchdog switched the amplifier off)" } else { "" }
+                        ),
+                    );
                 }
             }
         }
@@ -243,12 +251,21 @@ impl App {
         };
         say("realrig-phase", &phase);
         if let Some(p) = el::<HtmlElement>("prog-realrig-cal") {
-            let v = if s.phase == "calibrating" { f64::from(s.calibration_step) - 0.5 } else if s.phase == "handshake" { 0.0 } else { 4.0 };
+            let v = if s.phase == "calibrating" {
+                f64::from(s.calibration_step) - 0.5
+            } else if s.phase == "handshake" {
+                0.0
+            } else {
+                4.0
+            };
             let _ = p.set_attribute("value", &format!("{v}"));
         }
         say(
             "realrig-latency",
-            &format!("{:.0} / {:.0} µs (max {:.0}; {} late)", s.latency_p50_us, s.latency_p99_us, s.latency_max_us, s.deadline_misses),
+            &format!(
+                "{:.0} / {:.0} µs (max {:.0}; {} late)",
+                s.latency_p50_us, s.latency_p99_us, s.latency_max_us, s.deadline_misses
+            ),
         );
         say("realrig-bridge", &format!("{} / {}", s.cmd_missing, s.cmd_late));
         say("realrig-link", &format!("{} / {} / {}", s.states, s.missed_periods, s.decode_errors));
@@ -306,7 +323,12 @@ impl App {
         let kind = setup.model;
         let model = match kind {
             lab_core::any_model::ModelKind::Analytic => None,
-            k => Some(self.lab.model_file(k).ok_or(format!("no {} model yet: train or import one", k.display_name()))?.to_string()),
+            k => Some(
+                self.lab
+                    .model_file(k)
+                    .ok_or(format!("no {} model yet: train or import one", k.display_name()))?
+                    .to_string(),
+            ),
         };
         let policy = el::<HtmlSelectElement>("sel-realrig-policy").map_or("swingup".to_string(), |s| s.value());
         let record = el::<HtmlInputElement>("chk-realrig-record").is_some_and(|c| c.checked());
@@ -343,7 +365,13 @@ impl App {
         say("realrig-reason", "");
         say("realrig-recorded", "");
         say("realrig-phase", "opening the port…");
-        for (k, v) in [("realRigRunning", "1"), ("realRigStop", ""), ("realRigPhase", "opening"), ("realRigConnected", ""), ("realRigModel", kind.id())] {
+        for (k, v) in [
+            ("realRigRunning", "1"),
+            ("realRigStop", ""),
+            ("realRigPhase", "opening"),
+            ("realRigConnected", ""),
+            ("realRigModel", kind.id()),
+        ] {
             set_data(k, v);
         }
         enable("btn-realrig-connect", false);
@@ -366,7 +394,16 @@ pub fn wire(app: &Shared) -> Result<(), String> {
             ),
         },
     );
-    set_data("realRigSupport", if unavailable.is_some() { "none" } else if relay.is_some() { "relay" } else { "serial" });
+    set_data(
+        "realRigSupport",
+        if unavailable.is_some() {
+            "none"
+        } else if relay.is_some() {
+            "relay"
+        } else {
+            "serial"
+        },
+    );
     enable("btn-realrig-connect", unavailable.is_none());
     enable("btn-realrig-stop", false);
 
@@ -395,7 +432,9 @@ pub fn wire(app: &Shared) -> Result<(), String> {
         wasm_bindgen_futures::spawn_local(async move {
             match wasm_bindgen_futures::JsFuture::from(request).await {
                 Ok(_) => show_confirm(true),
-                Err(_) => say("realrig-reason", "No port chosen: plug the bridge in and choose it in the browser's prompt."),
+                Err(_) => {
+                    say("realrig-reason", "No port chosen: plug the bridge in and choose it in the browser's prompt.")
+                }
             }
         });
     })?;

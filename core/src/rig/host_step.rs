@@ -155,7 +155,9 @@ impl fmt::Display for RunStop {
             }
             Self::Link(fault) => write!(f, "{fault}"),
             Self::Session(StopCause::Finished) => f.write_str("the run's duration is over"),
-            Self::Session(StopCause::NonFinite) => f.write_str("a non-finite number (NaN/∞) in the state or the command"),
+            Self::Session(StopCause::NonFinite) => {
+                f.write_str("a non-finite number (NaN/∞) in the state or the command")
+            }
             Self::Session(StopCause::Calibration(m)) => write!(f, "calibration failed: {m}"),
             Self::Session(StopCause::LimitSwitch) => f.write_str("a limit switch closed"),
         }
@@ -512,7 +514,10 @@ impl RigHost {
     fn record_row(&mut self, row: &super::RowData, sample: &Sample, sent: &Command) {
         let st = sample.state;
         let applied_v = if st.has(status::AMP_ENABLED) {
-            self.sent.iter().find(|(seq, _, amp)| *seq == st.applied_seq && *amp).map_or(0.0, |(_, mv, _)| self.driven_v(*mv))
+            self.sent
+                .iter()
+                .find(|(seq, _, amp)| *seq == st.applied_seq && *amp)
+                .map_or(0.0, |(_, mv, _)| self.driven_v(*mv))
         } else {
             0.0
         };

@@ -251,7 +251,8 @@ async fn start(request: RigRequest) -> Result<(), String> {
                 }
             });
             ws.set_onmessage(Some(on_message.as_ref().unchecked_ref()));
-            let on_close = Closure::<dyn FnMut(web_sys::CloseEvent)>::new(move |_e: web_sys::CloseEvent| on_disconnect());
+            let on_close =
+                Closure::<dyn FnMut(web_sys::CloseEvent)>::new(move |_e: web_sys::CloseEvent| on_disconnect());
             ws.set_onclose(Some(on_close.as_ref().unchecked_ref()));
             post(&[RigResponse::Opened { what: format!("the test relay {url}") }]);
             (Port::Ws(ws), Some(on_message), Some(on_close))
@@ -269,7 +270,9 @@ async fn start(request: RigRequest) -> Result<(), String> {
     let timer = scope()
         .set_interval_with_callback_and_timeout_and_arguments_0(tick.as_ref().unchecked_ref(), TIMER_MS)
         .map_err(|e| format!("cannot start the timer: {e:?}"))?;
-    ACTIVE.with(|a| *a.borrow_mut() = Some(Active { lp, timer, _tick: tick, _on_message: on_message, _on_close: on_close }));
+    ACTIVE.with(|a| {
+        *a.borrow_mut() = Some(Active { lp, timer, _tick: tick, _on_message: on_message, _on_close: on_close })
+    });
     post(&msgs);
     if let Port::Serial { reader, .. } = port {
         wasm_bindgen_futures::spawn_local(read_serial(reader));

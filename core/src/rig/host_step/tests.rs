@@ -8,7 +8,9 @@ use crate::control::FeedbackSettings;
 use crate::model::State;
 use crate::protocol::bridge::{Output, Readings};
 use crate::protocol::frame::features;
-use crate::protocol::{PlainDevice, Runner, RunnerEvent, RunnerHooks, DEFAULT_WATCHDOG_PERIODS, PROTOCOL_MINOR, PROTOCOL_VERSION, TICK_HZ};
+use crate::protocol::{
+    PlainDevice, Runner, RunnerEvent, RunnerHooks, DEFAULT_WATCHDOG_PERIODS, PROTOCOL_MINOR, PROTOCOL_VERSION, TICK_HZ,
+};
 use crate::sensor::Encoder;
 use crate::sim::{Plant, PlantConfig, PlantMode, CONTROL_PERIOD_S};
 use core::convert::Infallible;

@@ -153,7 +153,10 @@ fn connects_answers_reports_and_stops_from_the_page_with_the_safe_frames() {
     let s = status.expect("a status");
     assert_eq!(s.phase, "running");
     assert!(s.states > 200 && s.latency_p50_us >= 200.0 && s.latency_p50_us <= 210.0, "{s:?}");
-    assert!(b.msgs.iter().any(|m| matches!(m, RigResponse::States { rows } if rows.len() % 6 == 0 && !rows.is_empty())));
+    assert!(b
+        .msgs
+        .iter()
+        .any(|m| matches!(m, RigResponse::States { rows } if rows.len() % 6 == 0 && !rows.is_empty())));
     let n_before = b.written().len();
     let m = b.lp.stop("button", b.now);
     b.msgs.extend(m);
