@@ -205,7 +205,10 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
         assert(codes.includes(s.realRigStop), `${name}: stopped as ${s.realRigStop}: ${reason}`);
         assert(visible && want.test(reason), `${name}: the reason on screen: ${reason}`);
         assert(safe, `${name}: the emulator's last tick drives: ${JSON.stringify(last)}`);
-        if (name === 'ampfault') fs.writeFileSync(path.join(outDir, 'realrig-fault-ampfault.png'), await page.screenshot());
+        if (name === 'ampfault' || name === 'disconnect') {
+          await page.evaluate(() => document.getElementById('realrig-reason').scrollIntoView({ block: 'center' }));
+          fs.writeFileSync(path.join(outDir, `realrig-fault-${name}.png`), await page.screenshot());
+        }
         if (name === 'hidden tab') await page.evaluate(() => { delete document.hidden; });
       }
       console.log(`        ${lines.join('\n        ')}`);
