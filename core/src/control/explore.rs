@@ -175,6 +175,16 @@ impl ExplorationPolicy {
         })
     }
 
+    /// Change the controller's gains live (as [`ExplorationPolicy::new`] takes them: balance stays
+    /// off, the energy scale stays the levels').
+    pub fn set_gains(&mut self, gains: ControlGains) {
+        let mut gains = gains;
+        gains.capture.enter_angle_rad = 0.0;
+        gains.capture.exit_angle_rad = 0.0;
+        self.gains = gains;
+        self.controller.set_gains(gains);
+    }
+
     /// The settings.
     pub fn settings(&self) -> &ExplorationSettings {
         &self.settings

@@ -27,7 +27,7 @@ use crate::protocol::{Decoder, HostLink};
 use crate::systems::{AnalyticModel, MotorModel, System};
 use alloc::boxed::Box;
 use alloc::format;
-use alloc::string::ToString;
+use alloc::string::{String, ToString};
 use alloc::vec;
 use alloc::vec::Vec;
 use core::fmt;
@@ -203,6 +203,7 @@ pub struct RigHost {
     stop_sent_us: Option<u64>,
     stop_resent: bool,
     confirmed: bool,
+    gains_updates: u64,
     latency: LatencyHistogram,
     misses: u64,
     period_us: f64,
@@ -236,6 +237,7 @@ impl RigHost {
             stop_sent_us: None,
             stop_resent: false,
             confirmed: false,
+            gains_updates: 0,
             latency: LatencyHistogram::default(),
             misses: 0,
             period_us: 2000.0,
@@ -324,6 +326,33 @@ impl RigHost {
         let f = self.link.stop(reason);
         self.stop_with(RunStop::Link(f), now_us, out, &mut report);
         report
+    }
+
+    /// The page's swing-up, balance and capture gains, live: the session's policy takes them at its
+    /// next State frame (before the handshake they replace the settings'). The run's safety limits and
+    /// feedback conditioning are kept (the confirmed voltage limit stays); gains that do not validate
+    /// are refused with the reason and the old ones stay. After a stop nothing changes.
+    pub fn set_gains(&mut self, gains: &ControlGains) -> Result<(), String> {
+        if self.stop.is_some() {
+            return Err("the run has stopped".into());
+        }
+        match self.session.as_mut() {
+            Some(s) => s.set_gains(gains).map_err(|e| e.to_string())?,
+            None => {
+                let g = &mut self.settings.gains;
+                let merged =
+                    ControlGains { swing_up: gains.swing_up, balance: gains.balance, capture: gains.capture, ..*g };
+                merged.validate().map_err(|e| e.to_string())?;
+                *g = merged;
+            }
+        }
+        self.gains_updates += 1;
+        Ok(())
+    }
+
+    /// Gain changes taken during the run.
+    pub fn gains_updates(&self) -> u64 {
+        self.gains_updates
     }
 
     /// The shell's latency for one answered State frame: from its bytes' arrival to the command's

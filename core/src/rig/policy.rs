@@ -153,6 +153,15 @@ impl Policy {
         })
     }
 
+    /// Change the controller's gains live (the run's mode kept): `gains` as given to [`Policy::new`],
+    /// their safety limits included.
+    pub fn set_gains(&mut self, gains: ControlGains) {
+        match self {
+            Self::SwingUp(p) => p.controller.set_gains(gains),
+            Self::Excite(x) => x.set_gains(gains),
+        }
+    }
+
     /// One period at `t_s` since the policy started, on the calibrated `state`.
     pub fn step(&mut self, model: &dyn LagrangianModel<2>, state: &State<2>, t_s: f64) -> PolicyOutput {
         match self {

@@ -22,6 +22,7 @@ use crate::control::safety::{SafetyAction, SafetyConfig, SafetyLayer};
 use crate::control::ControlGains;
 use crate::dataset::columns;
 use crate::model::{LagrangianModel, State};
+use crate::patch::PatchError;
 use crate::protocol::frame::{status, Info};
 use crate::protocol::host::Sample;
 use crate::sensor::SensorConfig;
@@ -196,6 +197,29 @@ impl Session {
             balancing: false,
             max_active: 0.0,
         })
+    }
+
+    /// Change the policy's swing-up, balance and capture gains live (the page's sliders during a run).
+    /// The run's safety limits and feedback conditioning stay those the session started with (the
+    /// voltage limit the user confirmed); gains that do not validate are refused, naming the field,
+    /// and the old ones stay.
+    pub fn set_gains(&mut self, gains: &ControlGains) -> Result<(), PatchError> {
+        let merged = ControlGains {
+            swing_up: gains.swing_up,
+            balance: gains.balance,
+            capture: gains.capture,
+            safety: self.config.gains.safety,
+            feedback: self.config.gains.feedback,
+        };
+        merged.validate()?;
+        self.config.gains = merged;
+        self.policy.set_gains(merged);
+        Ok(())
+    }
+
+    /// The gains in force (safety limits included).
+    pub fn gains(&self) -> &ControlGains {
+        &self.config.gains
     }
 
     /// Where the session is.

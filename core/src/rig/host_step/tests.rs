@@ -327,3 +327,33 @@ fn the_latency_histogram_gives_nearest_rank_quantiles() {
     h.record(5e6);
     assert_eq!(h.quantile(1.0), 5e6);
 }
+
+#[test]
+fn live_gains_reach_the_policy_and_keep_the_runs_safety_limits() {
+    let mut rig = Rig::new(settings(Some(8.0), false));
+    for _ in 0..200 {
+        rig.tick(Fate::Send);
+    }
+    let limit = rig.host.session().map(|s| s.gains().safety.voltage_limit_v);
+    // The page's gains: no capture (balance never engages), and a safety block that must not count.
+    let mut page = ControlGains::for_system(System::Furuta);
+    page.capture.enter_angle_rad = 0.0;
+    page.capture.exit_angle_rad = 0.0;
+    page.safety.voltage_limit_v = 1e3;
+    assert_eq!(rig.host.set_gains(&page), Ok(()));
+    assert_eq!(rig.host.gains_updates(), 1);
+    let g = rig.host.session().map(|s| *s.gains());
+    assert_eq!(g.map(|g| g.safety.voltage_limit_v), limit, "the confirmed limit stays");
+    assert_eq!(g.map(|g| g.capture.enter_angle_rad), Some(0.0));
+    // Gains that do not validate are refused; the run keeps the last good ones.
+    let mut bad = page;
+    bad.balance.k[0] = f64::NAN;
+    assert!(rig.host.set_gains(&bad).is_err_and(|e| e.contains("balance.k[0]")));
+    assert_eq!(rig.host.gains_updates(), 1);
+    let stop = rig.run_until_stop(5000, |_| Fate::Send);
+    assert_eq!(stop, Some(RunStop::Session(StopCause::Finished)));
+    let report = rig.host.session().map(|s| s.report());
+    assert_eq!(report.and_then(|r| r.first_balance_s), None, "balance never engaged: {report:?}");
+    assert!(rig.ended_safely());
+    assert!(rig.host.set_gains(&page).is_err(), "nothing changes after the stop");
+}
