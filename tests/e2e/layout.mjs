@@ -128,12 +128,18 @@ export function layoutTests({ browser, server, outDir, dist }) {
   const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
   return [
     ['the two wasm modules stay under the page budget of 2 MB gzipped', async () => {
-      const files = fs.readdirSync(dist).filter((f) => f.endsWith('.wasm'));
-      const sizes = files.map((f) => [f, zlib.gzipSync(fs.readFileSync(path.join(dist, f)), { level: 9 }).length]);
+      // The page's module and the training worker's load with the page; the rig worker's
+      // (lab-web-rig) only when a run on the real rig starts, so it has its own budget.
+      const all = fs.readdirSync(dist).filter((f) => f.endsWith('.wasm'));
+      const gz = (f) => zlib.gzipSync(fs.readFileSync(path.join(dist, f)), { level: 9 }).length;
+      const files = all.filter((f) => f !== 'lab-web-rig_bg.wasm');
+      const sizes = files.map((f) => [f, gz(f)]);
       const total = sizes.reduce((n, [, b]) => n + b, 0);
-      console.log(`        ${sizes.map(([f, b]) => `${f} ${(b / 1e6).toFixed(3)} MB`).join(', ')}; total ${(total / 1e6).toFixed(3)} MB gzipped`);
+      const rig = all.includes('lab-web-rig_bg.wasm') ? gz('lab-web-rig_bg.wasm') : null;
+      console.log(`        ${sizes.map(([f, b]) => `${f} ${(b / 1e6).toFixed(3)} MB`).join(', ')}; total ${(total / 1e6).toFixed(3)} MB gzipped; on demand: lab-web-rig_bg.wasm ${rig === null ? '–' : (rig / 1e6).toFixed(3)} MB`);
       assert(files.length === 2, `expected the page's and the worker's module, found ${files.join(', ')}`);
       assert(total < 2e6, `the modules are ${(total / 1e6).toFixed(2)} MB gzipped (budget 2 MB)`);
+      assert(rig !== null && rig < 0.5e6, `the rig worker's module: ${rig} bytes gzipped (budget 0.5 MB)`);
     }],
     ['layout at 1280×800, 1024×768, 768×1024, 390×844: no overlaps, every control reachable, readable view', async () => {
       const report = [];

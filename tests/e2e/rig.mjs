@@ -91,21 +91,28 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
   const figures = {};
 
   return [
-    ['rig tab without Web Serial: Connect is disabled and the page says why', async () => {
-      const { page, problems } = await openLab(browser, server.url);
+    ['rig tab: Connect is disabled without Web Serial and the page says why; with it, it names the bridge', async () => {
+      // This chromium on http://127.0.0.1 (a secure context) has Web Serial; a browser without it is
+      // played by removing `navigator.serial` before the page's scripts run.
+      const withSerial = await openLab(browser, server.url);
+      await withSerial.page.click('#tab-rig');
+      const s = await state(withSerial.page);
+      const said = await withSerial.page.textContent('#realrig-support');
+      assert(s.realRigSupport === 'serial' && /1209:0001/.test(said), `${s.realRigSupport}: ${said}`);
+      assert(!(await withSerial.page.isDisabled('#btn-realrig-connect')), 'Connect is enabled with Web Serial');
+      fs.writeFileSync(path.join(outDir, 'realrig-tab.png'), await withSerial.page.screenshot());
+      assert(withSerial.problems.length === 0, withSerial.problems.join('\n'));
+      await withSerial.page.close();
+      const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+      await page.addInitScript(() => { delete Navigator.prototype.serial; });
+      await page.goto(server.url, { waitUntil: 'load' });
+      await page.waitForFunction(() => document.body.dataset.ready === '1');
       await page.click('#tab-rig');
-      const s = await state(page);
-      const said = await page.textContent('#realrig-support');
-      // Headless chromium on http://127.0.0.1 is a secure context; whether it exposes Web Serial
-      // depends on the build: either the button works (the prompt) or the page says why not.
-      if (s.realRigSupport === 'none') {
-        assert(await page.isDisabled('#btn-realrig-connect'), 'Connect is disabled without Web Serial');
-        assert(/Web Serial|secure context/.test(said), `the reason: ${said}`);
-      } else {
-        assert(s.realRigSupport === 'serial' && /1209:0001/.test(said), `${s.realRigSupport}: ${said}`);
-      }
-      console.log(`        this chromium: ${s.realRigSupport} — "${said}"`);
-      assert(problems.length === 0, problems.join('\n'));
+      const without = await page.textContent('#realrig-support');
+      assert((await state(page)).realRigSupport === 'none', 'no Web Serial detected');
+      assert(await page.isDisabled('#btn-realrig-connect'), 'Connect is disabled without Web Serial');
+      assert(/no Web Serial: use Chromium, Chrome or Edge/.test(without), `the reason: ${without}`);
+      console.log(`        with Web Serial: "${said}"; without: "${without}"`);
       await page.close();
     }],
     ['rig over the test relay: calibrate, swing up and balance with the analytic model, stop with Space', async () => {
