@@ -9,6 +9,10 @@
 //! first four by a message (the worker writes 0 V, amplifier off, and Stop at once), a dead worker by
 //! the bridge's watchdog.
 //!
+//! The Control tab's swing-up, balance and capture gains stay live during a run: a change goes to
+//! the worker on the next frame (`RigRequest::Gains`); the run's safety limits stay those it started
+//! with, the voltage limit the user confirmed.
+//!
 //! `?rig-relay=ws://127.0.0.1:PORT` (the browser tests only) replaces Web Serial with a WebSocket
 //! relay to `lab-native emulate`.
 
@@ -39,6 +43,8 @@ pub struct RigPanel {
     q: Option<[f64; 2]>,
     /// A run is in progress (started, not yet stopped).
     running: bool,
+    /// The gains the run has from the page (live gains: a change is sent on the next frame).
+    sent_gains: Option<lab_core::control::ControlGains>,
 }
 
 impl RigPanel {
@@ -108,7 +114,8 @@ fn query(name: &str) -> Option<String> {
 }
 
 /// `?rig-relay=ws://…`: the tests' relay (only a `ws://127.0.0.1` or `ws://localhost` URL).
-/// With it, `?rig-state-timeout-ms=MS` raises the link's state timeout (a loaded test machine).
+/// With it, `?rig-state-timeout-ms=MS` raises the link's state timeout (a loaded test machine) and
+/// `?rig-test-hook=nan@S|panic@S` provokes a fault (as `lab-native --test-hook`).
 fn relay_url() -> Option<String> {
     let v = query("rig-relay")?;
     (v.starts_with("ws://127.0.0.1:") || v.starts_with("ws://localhost:")).then_some(v)
@@ -181,11 +188,15 @@ fn show_confirm(on: bool) {
 impl App {
     /// The rig worker's messages since the last frame.
     pub(crate) fn handle_rig(&mut self) {
+        self.send_live_gains();
         let msgs = match &self.rig.client {
             Some(c) => c.inbox.borrow_mut().drain(..).collect::<Vec<_>>(),
             None => return,
         };
         for m in msgs {
+            // The first stop ends the run; what follows it (a dead worker's own error event after its
+            // panic hook's message) must not replace the reason on screen.
+            let ends = matches!(m, RigResponse::Stopped { .. } | RigResponse::Error { .. });
             match m {
                 RigResponse::Opened { what } => {
                     say("realrig-phase", &format!("opened {what}; handshake…"));
@@ -226,17 +237,39 @@ impl App {
                     self.rig_stopped(&code, &format!("Stopped: {reason} ({how})."));
                     set_data("realRigConfirmed", if confirmed { "1" } else { "0" });
                 }
+                RigResponse::Notice { message } => say("realrig-reason", &message),
                 RigResponse::Error { message } => {
                     let was = self.rig.running;
                     self.rig_stopped(
                         "error",
                         &format!(
                             "Stopped: {message}{}",
-                            if was { " (the bridge's watchdog switched the amplifier off)" } else { "" }
+                            if was {
+                                " (the bridge's watchdog is the backstop: no command, amplifier off)"
+                            } else {
+                                ""
+                            }
                         ),
                     );
                 }
             }
+            if ends {
+                break;
+            }
+        }
+    }
+
+    /// Live gains: the Control tab's swing-up, balance and capture gains, changed during a run, go to
+    /// the rig worker (the run's safety limits stay the confirmed ones).
+    fn send_live_gains(&mut self) {
+        let gains = self.lab.setup().gains;
+        let (Some(c), true) = (&self.rig.client, self.rig.running) else { return };
+        if self.rig.sent_gains == Some(gains) {
+            return;
+        }
+        let Ok(json) = serde_json::to_string(&gains) else { return };
+        if c.send(&RigRequest::Gains { gains: json }).is_ok() {
+            self.rig.sent_gains = Some(gains);
         }
     }
 
@@ -290,6 +323,7 @@ impl App {
             ("realRigLost", s.missed_periods.to_string()),
             ("realRigBadFrames", s.decode_errors.to_string()),
             ("realRigRows", s.recorded.to_string()),
+            ("realRigGains", s.gains_updates.to_string()),
         ] {
             set_data(k, &v);
         }
@@ -353,11 +387,13 @@ impl App {
             record,
             seed: setup.seed,
             state_timeout_ms: relay_url().and(query("rig-state-timeout-ms")).and_then(|v| v.parse::<f64>().ok()),
+            test_hook: relay_url().and(query("rig-test-hook")),
         };
         let client = RigClient::spawn()?;
         client.send(&request)?;
         self.rig.client = Some(client);
         self.rig.running = true;
+        self.rig.sent_gains = Some(setup.gains);
         self.rig.status = None;
         self.rig.q = None;
         // The simulation pauses while the rig runs; the 3D view shows the rig.

@@ -54,6 +54,18 @@ pub enum RigRequest {
         /// the protocol's 20 ms when `None`), as `lab-native --state-timeout-ms` on a loaded machine.
         #[serde(default)]
         state_timeout_ms: Option<f64>,
+        /// The browser tests only (with the relay): a fault to provoke, as `lab-native --test-hook`:
+        /// `nan@S` (a NaN velocity in the state from S s into the run) or `panic@S` (the rig worker
+        /// panics S s into the run).
+        #[serde(default)]
+        test_hook: Option<String>,
+    },
+    /// Live gains: the page's swing-up, balance and capture gains (`ControlGains` as JSON) changed
+    /// during the run. The run's safety limits (the confirmed voltage limit) and feedback conditioning
+    /// stay those it started with.
+    Gains {
+        /// The page's gains as JSON.
+        gains: String,
     },
     /// Stop now: 0 V with the amplifier off, then Stop.
     Stop {
@@ -109,6 +121,11 @@ pub enum RigResponse {
         /// Rows.
         rows: usize,
     },
+    /// Something the page should show that does not stop the run (gains the run refused).
+    Notice {
+        /// What.
+        message: String,
+    },
     /// Something went wrong before the run could start.
     Error {
         /// What.
@@ -159,4 +176,6 @@ pub struct RigStatus {
     pub cmd_late: u64,
     /// Rows recorded.
     pub recorded: usize,
+    /// Live gain changes the run took.
+    pub gains_updates: u64,
 }

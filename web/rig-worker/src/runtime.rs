@@ -44,6 +44,23 @@ pub struct StartPlan {
     pub model_name: String,
     /// How to reach the bridge.
     pub transport: RigTransport,
+    /// Test suite only (`panic@S`): the worker panics this long into the run (s).
+    pub panic_at_s: Option<f64>,
+}
+
+/// A test hook (`nan@S` or `panic@S`, as `lab-native --test-hook`): (NaN at, panic at).
+fn parse_test_hook(hook: &str) -> Result<(Option<f64>, Option<f64>), String> {
+    let bad = || format!("the test hook must be nan@S or panic@S, got `{hook}`");
+    let (name, t) = hook.split_once('@').ok_or_else(bad)?;
+    let t: f64 = t.parse().map_err(|_| bad())?;
+    if !(t.is_finite() && t >= 0.0) {
+        return Err(bad());
+    }
+    match name {
+        "nan" => Ok((Some(t), None)),
+        "panic" => Ok((None, Some(t))),
+        _ => Err(bad()),
+    }
 }
 
 /// Check a start request: the system, the model file, the gains, the confirmed voltage limit, the
@@ -62,6 +79,7 @@ pub fn plan(request: &RigRequest) -> Result<StartPlan, String> {
         record,
         seed,
         state_timeout_ms,
+        test_hook,
     } = request
     else {
         return Err("not a start request".into());
@@ -98,6 +116,10 @@ pub fn plan(request: &RigRequest) -> Result<StartPlan, String> {
         }
         link.state_timeout_us = (*ms * 1000.0) as u64;
     }
+    let (nan_at_s, panic_at_s) = match test_hook {
+        Some(h) => parse_test_hook(h)?,
+        None => (None, None),
+    };
     Ok(StartPlan {
         settings: RunSettings {
             link,
@@ -108,11 +130,12 @@ pub fn plan(request: &RigRequest) -> Result<StartPlan, String> {
             duration_s: *duration_s,
             exploration,
             record: *record,
-            nan_at_s: None,
+            nan_at_s,
         },
         model,
         model_name: model_name.clone(),
         transport: transport.clone(),
+        panic_at_s,
     })
 }
 
@@ -132,6 +155,8 @@ pub struct RigLoop<T: Transport> {
     page_reason: Option<String>,
     /// The port failed: nothing more can be written.
     gone: bool,
+    /// Test suite only: when the shell should panic (s into the run).
+    panic_at_s: Option<f64>,
     done: bool,
 }
 
@@ -151,6 +176,7 @@ impl<T: Transport> RigLoop<T> {
             stopped_at_us: None,
             page_reason: None,
             gone: false,
+            panic_at_s: plan.panic_at_s,
             done: false,
         };
         let msgs = lp.tick(now_us);
@@ -165,6 +191,13 @@ impl<T: Transport> RigLoop<T> {
     /// The core's host (counters, latency, phase).
     pub fn host(&self) -> &RigHost {
         &self.host
+    }
+
+    /// Test suite only (`panic@S`): the run has reached the time at which the shell is to panic (the
+    /// panic hook's safe frames and the page's handling of a dead worker are what the hook tests).
+    pub fn panic_due(&self) -> bool {
+        let run_s = self.host.session().map_or(0.0, |s| s.report().run_s);
+        !self.done && self.host.stopped().is_none() && self.panic_at_s.is_some_and(|t| run_s >= t)
     }
 
     /// The run is over: stopped, confirmed (or given up waiting), reported; the transport is closed.
@@ -235,6 +268,23 @@ impl<T: Transport> RigLoop<T> {
             self.stopped_at_us = Some(now_us);
         }
         self.tick(now_us)
+    }
+
+    /// Live gains from the page (`ControlGains` as JSON): the policy takes them at the next State
+    /// frame, the run's safety limits kept. Gains it cannot use are refused with a notice; the run goes
+    /// on with the last good ones.
+    pub fn set_gains(&mut self, gains: &str) -> Vec<RigResponse> {
+        if self.done {
+            return Vec::new();
+        }
+        let refused = match serde_json::from_str::<ControlGains>(gains) {
+            Ok(g) => self.host.set_gains(&g).err(),
+            Err(e) => Some(e.to_string()),
+        };
+        match refused {
+            Some(e) => vec![RigResponse::Notice { message: format!("the run kept its gains: {e}") }],
+            None => Vec::new(),
+        }
     }
 
     /// The port closed or failed: nothing can be written (the bridge's watchdog makes it safe).
@@ -338,6 +388,7 @@ impl<T: Transport> RigLoop<T> {
             cmd_missing: c.device_cmd_missing,
             cmd_late: c.device_cmd_late,
             recorded: self.host.recorded_rows(),
+            gains_updates: self.host.gains_updates(),
         }
     }
 }

@@ -85,6 +85,8 @@ thread_local! {
     static LAST_SEQ: Cell<u32> = const { Cell::new(0) };
     /// A stop the page asked for while the port was still opening.
     static STOP_EARLY: RefCell<Option<String>> = const { RefCell::new(None) };
+    /// Live gains the page sent while the port was still opening.
+    static GAINS_EARLY: RefCell<Option<String>> = const { RefCell::new(None) };
     /// A run was started in this worker (one per worker).
     static STARTED: Cell<bool> = const { Cell::new(false) };
 }
@@ -138,14 +140,20 @@ fn on_bytes(bytes: &[u8]) {
     let arrival = now_us();
     let msgs = ACTIVE.with(|a| {
         let mut a = a.borrow_mut();
-        let Some(act) = a.as_mut() else { return Vec::new() };
+        let Some(act) = a.as_mut() else { return (Vec::new(), false) };
         let m = act.lp.on_bytes(bytes, arrival, now_us);
         if let Some(seq) = act.lp.host().last_seq() {
             LAST_SEQ.with(|s| s.set(seq));
         }
-        m
+        (m, act.lp.panic_due())
     });
+    let (msgs, panic_due) = msgs;
     post(&msgs);
+    if panic_due {
+        // The browser tests' `panic@S` hook (relay only): the panic hook's safe frames, then a dead
+        // worker the page must notice.
+        panic!("test hook: deliberate panic in the rig worker");
+    }
 }
 
 fn on_disconnect() {
@@ -277,6 +285,9 @@ async fn start(request: RigRequest) -> Result<(), String> {
     if let Port::Serial { reader, .. } = port {
         wasm_bindgen_futures::spawn_local(read_serial(reader));
     }
+    if let Some(gains) = GAINS_EARLY.with(|g| g.borrow_mut().take()) {
+        set_gains(gains);
+    }
     if let Some(reason) = STOP_EARLY.with(|s| s.borrow_mut().take()) {
         stop(&reason);
     }
@@ -292,31 +303,43 @@ fn stop(reason: &str) {
     settle();
 }
 
-/// The panic hook's last act: the safe command and Stop through the port's copy.
-fn panic_safe_stop() {
+/// Live gains from the page (kept for the run if it is still opening).
+fn set_gains(gains: String) {
+    let msgs = ACTIVE.with(|a| a.borrow_mut().as_mut().map(|act| act.lp.set_gains(&gains)));
+    match msgs {
+        Some(m) => post(&m),
+        None => GAINS_EARLY.with(|g| *g.borrow_mut() = Some(gains)),
+    }
+}
+
+/// The panic hook's last act: the safe command and Stop through the port's copy (true if there was
+/// a port to write them to).
+fn panic_safe_stop() -> bool {
     let seq = LAST_SEQ.with(Cell::get);
     PANIC_PORT.with(|p| {
-        if let Ok(mut p) = p.try_borrow_mut() {
-            if let Some(port) = p.as_mut() {
-                for f in [Frame::Command(Command::safe(seq, [0; 3])), Frame::Stop] {
-                    let _ = port.send(f.encode().as_bytes());
-                }
-            }
+        let Ok(mut p) = p.try_borrow_mut() else { return false };
+        let Some(port) = p.as_mut() else { return false };
+        let mut ok = true;
+        for f in [Frame::Command(Command::safe(seq, [0; 3])), Frame::Stop] {
+            ok &= port.send(f.encode().as_bytes()).is_ok();
         }
-    });
+        ok
+    })
 }
 
 /// Entry point: the message handler and the panic hook.
 #[wasm_bindgen(start)]
 pub fn start_worker() {
     std::panic::set_hook(Box::new(|info| {
-        panic_safe_stop();
+        let wrote = panic_safe_stop();
         console_error_panic_hook::hook(info);
-        post_error(&format!("the rig worker failed: {info}"));
+        let how = if wrote { "; its panic hook wrote 0 V, amplifier off, and Stop" } else { "" };
+        post_error(&format!("the rig worker failed: {info}{how}"));
     }));
     let on_message = Closure::<dyn FnMut(MessageEvent)>::new(|e: MessageEvent| {
         match serde_wasm_bindgen::from_value::<RigRequest>(e.data()) {
             Ok(RigRequest::Stop { reason }) => stop(&reason),
+            Ok(RigRequest::Gains { gains }) => set_gains(gains),
             Ok(req @ RigRequest::Start { .. }) => {
                 if STARTED.with(|s| s.replace(true)) {
                     post_error("this rig worker already ran; the page starts a new one per run");

@@ -74,6 +74,7 @@ fn start_request() -> RigRequest {
         record: true,
         seed: 1,
         state_timeout_ms: None,
+        test_hook: None,
     }
 }
 
@@ -222,4 +223,150 @@ fn the_plan_refuses_what_it_cannot_run() {
     }
     assert!(plan(&r).is_err());
     assert!(plan(&RigRequest::Stop { reason: "x".into() }).is_err());
+}
+
+#[test]
+fn live_gains_are_taken_and_bad_ones_refused_with_a_notice() {
+    let mut b = Bench::new();
+    for _ in 0..100 {
+        b.tick(true);
+    }
+    let mut g = ControlGains::for_system(System::Furuta);
+    g.swing_up.energy_gain *= 2.0;
+    g.safety.voltage_limit_v = 100.0;
+    let json = serde_json::to_string(&g).unwrap_or_default();
+    assert!(b.lp.set_gains(&json).is_empty());
+    let run = b.lp.host().session().map(|s| *s.gains());
+    assert_eq!(run.map(|r| r.swing_up.energy_gain), Some(g.swing_up.energy_gain));
+    assert_eq!(run.map(|r| r.safety.voltage_limit_v), Some(5.0), "the confirmed limit stays");
+    let refused = b.lp.set_gains("{\"swing_up\": 3}");
+    assert!(matches!(refused.as_slice(), [RigResponse::Notice { message }] if message.contains("kept its gains")));
+    for _ in 0..60 {
+        b.tick(true);
+    }
+    assert_eq!(b.lp.status().gains_updates, 1);
+    assert!(b.stopped().is_none(), "the run goes on");
+}
+
+/// A recorded stream (the bridge's bytes of a run) replayed into a fresh loop, cut into chunks of
+/// every size Web Serial may deliver, with damaged bytes spliced in: the loop answers every State frame
+/// it can decode, once, and a damaged streak ends the run with the safe frames.
+#[test]
+fn a_recorded_stream_replays_in_any_chunking_and_damage_stops_it_safely() {
+    // Record: the bridge's Info and 400 State frames, as they came off the wire.
+    let mut b = Bench::new();
+    let mut recorded: Vec<Vec<u8>> = Vec::new();
+    for _ in 0..400 {
+        b.now += 2000;
+        b.pass_to_bridge();
+        b.runner.begin_tick();
+        if let Some((_, wire)) = b.runner.end_tick(&Readings::default(), b.now as u32, false) {
+            let bytes = wire.as_bytes().to_vec();
+            let now = b.now;
+            let m = b.lp.on_bytes(&bytes, now, || now + 200);
+            b.msgs.extend(m);
+            recorded.push(bytes);
+        }
+    }
+    assert_eq!(recorded.len(), 400);
+    let hello_reply = {
+        let mut fresh = Runner::new(info(), PlainDevice);
+        let mut r = Replies(Vec::new());
+        let hello: Vec<u8> = {
+            let wire = Wire::default();
+            let (_lp, _) = RigLoop::start(plan(&start_request()).expect("plan"), wire.clone(), 3, 0);
+            let bytes = wire.bytes.borrow().clone();
+            bytes
+        };
+        let _ = fresh.feed(&hello, &mut r);
+        r.0
+    };
+    assert!(!hello_reply.is_empty(), "the bridge answered the Hello");
+    let stream: Vec<u8> = recorded.concat();
+    for chunk in [1usize, 3, 7, 64, 4096] {
+        let wire = Wire::default();
+        let (mut lp, _) = RigLoop::start(plan(&start_request()).expect("plan"), wire.clone(), 3, 0);
+        lp.on_bytes(&hello_reply, 1000, || 1200);
+        for (k, c) in stream.chunks(chunk).enumerate() {
+            let t = 2000 + k as u64 * 10;
+            lp.on_bytes(c, t, || t + 100);
+        }
+        let s = lp.status();
+        assert_eq!(s.states, 400, "chunks of {chunk}: {s:?}");
+        assert_eq!(s.decode_errors, 0, "chunks of {chunk}");
+        let commands =
+            Decoder::new().feed(&wire.bytes.borrow()).flatten().filter(|f| matches!(f, Frame::Command(_))).count();
+        assert_eq!(commands, 400, "one command per State frame, chunks of {chunk}");
+        assert!(lp.host().stopped().is_none());
+    }
+    // Damage: from frame 200 on, every State frame's bytes flipped; the bad-frame streak stops it.
+    let wire = Wire::default();
+    let (mut lp, _) = RigLoop::start(plan(&start_request()).expect("plan"), wire.clone(), 3, 0);
+    lp.on_bytes(&hello_reply, 1000, || 1200);
+    let mut msgs = Vec::new();
+    for (k, f) in recorded.iter().enumerate() {
+        let mut f = f.clone();
+        if k >= 200 {
+            let i = f.len() / 2;
+            f[i] ^= 0x5A;
+        }
+        let t = 2000 + k as u64 * 2000;
+        msgs.extend(lp.on_bytes(&f, t, || t + 100));
+        msgs.extend(lp.tick(t + 1000));
+    }
+    for k in 0..100u64 {
+        msgs.extend(lp.tick(900_000 + k * 5000));
+    }
+    let stopped = msgs.iter().find_map(|m| match m {
+        RigResponse::Stopped { code, .. } => Some(code.clone()),
+        _ => None,
+    });
+    assert_eq!(stopped.as_deref(), Some("bad-frames"));
+    let frames: Vec<Frame> = Decoder::new().feed(&wire.bytes.borrow()).flatten().collect();
+    let stop_at = frames.iter().position(|f| matches!(f, Frame::Stop)).expect("a Stop");
+    assert!(
+        matches!(frames[stop_at - 1], Frame::Command(c) if !c.amp_enable() && c.motor == 0),
+        "the safe command, then Stop"
+    );
+    assert!(!frames[stop_at..].iter().any(|f| matches!(f, Frame::Command(c) if c.amp_enable())));
+}
+
+#[test]
+fn the_test_hooks_provoke_a_nan_stop_and_a_due_panic() {
+    let mut r = start_request();
+    if let RigRequest::Start { test_hook, .. } = &mut r {
+        *test_hook = Some("nan@0.2".into());
+    }
+    let p = plan(&r).expect("plan");
+    assert_eq!(p.settings.nan_at_s, Some(0.2));
+    let wire = Wire::default();
+    let (lp, msgs) = RigLoop::start(p, wire.clone(), 3, 0);
+    let mut b = Bench { lp, wire, runner: Runner::new(info(), PlainDevice), now: 0, msgs, seen: 0 };
+    b.pass_to_bridge();
+    for _ in 0..300 {
+        b.tick(true);
+    }
+    let (code, reason, confirmed) = b.stopped().expect("stopped");
+    assert_eq!(code, "non-finite", "{reason}");
+    assert!(reason.contains("NaN") && confirmed, "{reason}");
+    let mut r = start_request();
+    if let RigRequest::Start { test_hook, .. } = &mut r {
+        *test_hook = Some("panic@0.1".into());
+    }
+    let wire = Wire::default();
+    let (lp, msgs) = RigLoop::start(plan(&r).expect("plan"), wire.clone(), 3, 0);
+    let mut b = Bench { lp, wire, runner: Runner::new(info(), PlainDevice), now: 0, msgs, seen: 0 };
+    b.pass_to_bridge();
+    assert!(!b.lp.panic_due());
+    for _ in 0..80 {
+        b.tick(true);
+    }
+    assert!(b.lp.panic_due(), "0.16 s into the run");
+    for hook in ["nan", "boom@1", "nan@-1", "panic@x"] {
+        let mut r = start_request();
+        if let RigRequest::Start { test_hook, .. } = &mut r {
+            *test_hook = Some(hook.into());
+        }
+        assert!(plan(&r).err().is_some_and(|e| e.contains("test hook")), "{hook}");
+    }
 }
