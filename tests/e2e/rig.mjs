@@ -10,6 +10,7 @@ const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 /** The emulator's JSON-lines log: its tick records and end event. */
 function readLog(file) {
   const ticks = [];
+  const events = [];
   let end = null;
   for (const line of fs.readFileSync(file, 'utf8').split('\n')) {
     if (!line.trim()) continue;
@@ -17,8 +18,9 @@ function readLog(file) {
     try { o = JSON.parse(line); } catch { continue; }
     if (o.event === 'end') end = o;
     else if (o.fate !== undefined) ticks.push(o);
+    else if (o.event) events.push(o);
   }
-  return { ticks, end };
+  return { ticks, events, end };
 }
 
 const boostedPages = new WeakSet();
@@ -127,6 +129,13 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
       fs.writeFileSync(path.join(outDir, 'realrig-calibrating.png'), await page.screenshot());
       await waitRig(page, () => document.body.dataset.realRigPhase === 'running', 60_000);
       const tCal = Date.now();
+      // Live gains: a Control-tab slider moved during the run reaches the rig worker (the confirmed
+      // voltage limit stays); the swing-up and balance below run with it.
+      await page.click('#tab-control');
+      await page.focus('#k-energy');
+      await page.keyboard.press('ArrowRight');
+      await waitRig(page, () => Number(document.body.dataset.realRigGains) >= 1, 5_000);
+      await page.click('#tab-rig');
       await waitRig(page, () => Number(document.body.dataset.realRigBalanceS) > 3, 40_000);
       const tBal = Date.now();
       const s = await state(page);
@@ -173,10 +182,20 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
       assert(last && !last.amp, 'the emulator ends with the amplifier off');
       figures.delan = { p50: Number(s.realRigLatencyP50), p99: Number(s.realRigLatencyP99), max: Number(s.realRigLatencyMax), states: Number(s.realRigStates), missing: Number(s.realRigCmdMissing), late: Number(s.realRigCmdLate) };
       console.log(`        DeLaN: balanced ${s.realRigBalanceS} s of 30; ${rows} rows recorded; loop latency p50 ${s.realRigLatencyP50} µs, p99 ${s.realRigLatencyP99} µs; bridge: ${s.realRigCmdMissing} missing, ${s.realRigCmdLate} late`);
+      // Then train on it: DeLaN training in the page's worker starts on the rig's rows (the gate and
+      // the swap are the Learn tab's, as for simulated data; stopped here after the first steps).
+      await page.click('#tab-learn');
+      const stepBefore = (await state(page)).trainStep;
+      await page.click('#btn-train');
+      await page.waitForFunction((before) => document.body.dataset.trainDone === '' && document.body.dataset.trainStep !== before && Number(document.body.dataset.trainStep) > 0, stepBefore, { timeout: 60_000 });
+      const trained = await state(page);
+      assert(Number(trained.dataset) === rows, `training on the recording (${trained.dataset} samples)`);
+      await page.click('#btn-train-stop');
+      console.log(`        training on the recording started: step ${trained.trainStep} on ${trained.dataset} samples`);
       assert(problems.length === 0, problems.join('\n'));
       await page.close();
     }],
-    ['rig over the test relay: the stop button, a hidden tab and every emulator fault end in the safe state with the reason on screen', async () => {
+    ['rig over the test relay: the stop button, a hidden tab, every emulator fault, a NaN, a dead worker, reload and close end in the safe state (the reason on screen)', async () => {
       const { page, problems } = await open();
       const cases = [
         ['stop button', [], async () => { await sleep(1500); await page.click('#btn-realrig-stop'); }, /stop button/, ['stopped']],
@@ -199,7 +218,8 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
         const t0 = Date.now();
         const run = await emulate(name.replace(/ /g, '-'), ['--plant', 'ideal', ...args]);
         await drive(page, { limit: 5, calibrate: false });
-        await waitRig(page, () => document.body.dataset.realRigPhase === 'running', 10_000);
+        // A fault 1.5 s in may have stopped the run before this poll saw it running.
+        await waitRig(page, () => document.body.dataset.realRigPhase === 'running' || document.body.dataset.realRigStop, 10_000);
         if (act) await act();
         await waitStopped(page, 15_000);
         const s = await state(page);
@@ -208,6 +228,7 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
         const log = await finish(run);
         const last = log.ticks[log.ticks.length - 1];
         const safe = name === 'disconnect' || (last && !last.amp && last.duty === 0);
+        assert(Number(s.realRigStates) > 500 && log.ticks.some((t) => t.amp), `${name}: the rig ran before the fault (${s.realRigStates} states)`);
         lines.push(`${name} (${((Date.now() - t0) / 1000).toFixed(1)} s): ${s.realRigStop} — ${reason}`);
         assert(codes.includes(s.realRigStop), `${name}: stopped as ${s.realRigStop}: ${reason}`);
         assert(visible && want.test(reason), `${name}: the reason on screen: ${reason}`);
@@ -218,9 +239,61 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
         }
         if (name === 'hidden tab') await page.evaluate(() => { delete document.hidden; });
       }
+      // A NaN in the state and a worker that dies (the tests' hooks, as `lab-native --test-hook`).
+      for (const [name, hook, want, code] of [
+        ['nan', 'nan@1.5', /non-finite|NaN/, 'non-finite'],
+        ['worker panic', 'panic@1.5', /rig worker failed/, 'error'],
+      ]) {
+        const t0 = Date.now();
+        const hooked = await openLab(browser, `${pageUrl}&rig-test-hook=${hook}`);
+        const run = await emulate(name.replace(/ /g, '-'), ['--plant', 'ideal']);
+        await drive(hooked.page, { limit: 5, calibrate: false });
+        await waitRig(hooked.page, () => document.body.dataset.realRigPhase === 'running' || document.body.dataset.realRigStop, 10_000);
+        await waitStopped(hooked.page, 15_000);
+        const s = await state(hooked.page);
+        const reason = await hooked.page.textContent('#realrig-reason');
+        const visible = await hooked.page.isVisible('#realrig-reason');
+        await sleep(1000);
+        const log = await finish(run);
+        const last = log.ticks[log.ticks.length - 1];
+        const stopFrame = log.events.some((e) => e.event === 'stop');
+        lines.push(`${name} (${((Date.now() - t0) / 1000).toFixed(1)} s): ${s.realRigStop} — ${reason} [Stop frame at the emulator: ${stopFrame ? 'yes' : 'no'}]`);
+        assert(s.realRigStop === code, `${name}: stopped as ${s.realRigStop}: ${reason}`);
+        assert(visible && want.test(reason), `${name}: the reason on screen: ${reason}`);
+        assert(last && !last.amp && last.duty === 0, `${name}: the emulator's last tick drives: ${JSON.stringify(last)}`);
+        if (name === 'worker panic') {
+          assert(stopFrame, "the panic hook's Stop reached the emulator");
+          fs.writeFileSync(path.join(outDir, 'realrig-fault-worker-panic.png'), await hooked.page.screenshot());
+          // The panic itself is the expected page error here.
+          hooked.problems.splice(0, hooked.problems.length, ...hooked.problems.filter((p) => !/panic|unreachable|rig worker/i.test(p)));
+        }
+        assert(hooked.problems.length === 0, hooked.problems.join('\n'));
+        await hooked.page.close();
+      }
+      // Reloading and closing the tab while the rig runs: the page's Stop (or, if the worker was
+      // ended first, the bridge's watchdog) leaves the amplifier off.
+      for (const name of ['reload', 'close']) {
+        const t0 = Date.now();
+        const run = await emulate(name, ['--plant', 'ideal']);
+        await drive(page, { limit: 5, calibrate: false });
+        await waitRig(page, () => document.body.dataset.realRigPhase === 'running', 10_000);
+        await sleep(1500);
+        if (name === 'reload') {
+          await page.reload({ waitUntil: 'load' });
+          await page.waitForFunction(() => document.body.dataset.ready === '1');
+          assert((await state(page)).realRigRunning !== '1', 'nothing runs after the reload');
+        } else {
+          await page.close({ runBeforeUnload: true });
+        }
+        await sleep(1500);
+        const log = await finish(run);
+        const last = log.ticks[log.ticks.length - 1];
+        const stopFrame = log.events.some((e) => e.event === 'stop');
+        lines.push(`${name} (${((Date.now() - t0) / 1000).toFixed(1)} s): the emulator's last tick ${JSON.stringify(last && { amp: last.amp, duty: last.duty })}, Stop frame received: ${stopFrame ? 'yes' : 'no (the watchdog)'}; end: ${log.end && log.end.reason}`);
+        assert(last && !last.amp && last.duty === 0, `${name}: the emulator's last tick drives: ${JSON.stringify(last)}`);
+      }
       console.log(`        ${lines.join('\n        ')}`);
       assert(problems.length === 0, problems.join('\n'));
-      await page.close();
       if (figures.analytic) fs.writeFileSync(path.join(outDir, 'realrig-timing.json'), JSON.stringify(figures, null, 2));
       await relay.close();
       relay = null;
