@@ -17,7 +17,7 @@ struct Step {
 const STEPS: &[Step] = &[
     Step { name: "fmt", what: "cargo fmt --check", needs: &[] },
     Step { name: "clippy", what: "clippy -D warnings, native, all targets", needs: &[] },
-    Step { name: "clippy-wasm", what: "clippy -D warnings for wasm32 (lab-core, lab-web, lab-web-view)", needs: &[Need::WasmTarget] },
+    Step { name: "clippy-wasm", what: "clippy -D warnings for wasm32 (lab-core, lab-web, lab-web-view, lab-web-rig)", needs: &[Need::WasmTarget] },
     Step {
         name: "core-deps",
         what: "lab-core's dependency tree has no web-sys/js-sys/wasm-bindgen/wgpu/serialport",
@@ -30,7 +30,7 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "doc",
-        what: "cargo doc --no-deps -D warnings: the workspace, and lab-core/lab-web/worker/view for wasm32 (a planted broken link must fail first)",
+        what: "cargo doc --no-deps -D warnings: the workspace, and lab-core/lab-web/worker/view/rig-worker for wasm32 (a planted broken link must fail first)",
         needs: &[Need::WasmTarget],
     },
     Step {
@@ -177,6 +177,8 @@ fn run_step(tb: &Toolbox, name: &str) -> Result<(), String> {
                 "lab-web",
                 "-p",
                 "lab-web-view",
+                "-p",
+                "lab-web-rig",
                 "--target",
                 "wasm32-unknown-unknown",
                 "--all-targets",
@@ -321,6 +323,8 @@ fn doc(tb: &Toolbox) -> Result<(), String> {
             "lab-web-worker",
             "-p",
             "lab-web-view",
+            "-p",
+            "lab-web-rig",
             "--target",
             "wasm32-unknown-unknown",
             "--locked",
