@@ -192,6 +192,12 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
       assert(Number(trained.dataset) === rows, `training on the recording (${trained.dataset} samples)`);
       await page.click('#btn-train-stop');
       console.log(`        training on the recording started: step ${trained.trainStep} on ${trained.dataset} samples`);
+      // SysID fits the same recording, prepared as DeLaN's data are (the causal estimates re-derived).
+      await page.click('#btn-sysid');
+      await page.waitForFunction(() => document.body.dataset.sysid === 'fitted' || /failed|could not/.test(document.getElementById('txt-sysid').textContent), null, { timeout: 90_000 });
+      const fit = await page.textContent('#txt-sysid');
+      assert((await state(page)).sysid === 'fitted', `SysID on the rig recording: ${fit}`);
+      console.log(`        SysID on the recording: ${fit.split('\n')[0]}`);
       assert(problems.length === 0, problems.join('\n'));
       await page.close();
     }],

@@ -6,13 +6,16 @@ use crate::worker_client::WorkerClient;
 use crate::worker_protocol::{self, Request, Response};
 
 impl App {
-    /// Fit SysID on the current data set in a worker.
+    /// Fit SysID on the current data set in a worker, prepared as DeLaN's training data are
+    /// ([`Lab::training_dataset`](lab_core::lab::Lab::training_dataset)): one preprocessing for every
+    /// learned model (docs/reproduction.md), and the causal estimates a rig records, which make the
+    /// fit's mass matrix indefinite, re-derived from the positions.
     pub fn start_sysid(&mut self) -> Result<(), String> {
-        let data = self.lab.dataset().ok_or("record or import a data set first")?;
+        let data = self.lab.training_dataset().ok_or("record or import a data set first")?;
         let worker = WorkerClient::spawn()?;
         worker.send(
             &Request::FitSysid { system: self.lab.setup().system.id().into() },
-            Some(worker_protocol::rows_from_dataset(data)),
+            Some(worker_protocol::rows_from_dataset(&data)),
         )?;
         self.sysid_worker = Some(worker);
         set_text(&self.el.txt_sysid, "fitting…");
