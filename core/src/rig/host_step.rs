@@ -21,7 +21,7 @@ use crate::control::explore::ExplorationSettings;
 use crate::control::ControlGains;
 use crate::dataset::{self, Dataset, ExtraColumn};
 use crate::model::LagrangianModel;
-use crate::protocol::frame::{status, Command, DeviceKind, Frame, Info};
+use crate::protocol::frame::{status, Command, DeviceKind, Frame, Info, State};
 use crate::protocol::host::{Fault, HostStop, LinkConfig, LinkCounters, LinkEvent, Sample};
 use crate::protocol::{Decoder, HostLink};
 use crate::systems::{AnalyticModel, MotorModel, System};
@@ -529,27 +529,9 @@ impl RigHost {
         self.sent_next = (self.sent_next + 1) % SENT_RING;
     }
 
-    /// The voltage the bridge drives for a millivolt command (clamp, then the duty grid, §5.5).
-    fn driven_v(&self, mv: i16) -> f64 {
-        let Some(info) = self.info else { return 0.0 };
-        let max = i32::from(info.max_voltage_mv);
-        let fs = i32::from(info.full_scale_mv.max(1));
-        let mv = i32::from(mv).clamp(-max, max);
-        let half = if mv >= 0 { fs / 2 } else { -(fs / 2) };
-        let duty = ((mv * 1000 + half) / fs).clamp(-999, 999);
-        f64::from(duty) * f64::from(fs) * 1e-6
-    }
-
     fn record_row(&mut self, row: &super::RowData, sample: &Sample, sent: &Command) {
         let st = sample.state;
-        let applied_v = if st.has(status::AMP_ENABLED) {
-            self.sent
-                .iter()
-                .find(|(seq, _, amp)| *seq == st.applied_seq && *amp)
-                .map_or(0.0, |(_, mv, _)| self.driven_v(*mv))
-        } else {
-            0.0
-        };
+        let applied_v = self.info.map_or(0.0, |info| applied_voltage_v(&self.sent, &st, &info));
         let voltage = if sent.amp_enable() { f64::from(sent.motor) * 1e-3 } else { 0.0 };
         let tau0 = if st.has(status::AMP_ENABLED) { self.motor.force(applied_v, row.dq[0]) } else { 0.0 };
         if !(row.q.iter().chain(&row.dq).chain(&row.ddq).all(|v| v.is_finite()) && tau0.is_finite()) {
@@ -577,6 +559,29 @@ impl RigHost {
             }
         }
     }
+}
+
+/// The voltage the bridge drives for a millivolt command: clamped to the bridge's limit, then rounded to
+/// its duty grid (per mille of the full scale, docs/serial-protocol.md §5.5).
+pub fn driven_voltage_v(mv: i16, info: &Info) -> f64 {
+    let max = i32::from(info.max_voltage_mv);
+    let fs = i32::from(info.full_scale_mv.max(1));
+    let mv = i32::from(mv).clamp(-max, max);
+    let half = if mv >= 0 { fs / 2 } else { -(fs / 2) };
+    let duty = ((mv * 1000 + half) / fs).clamp(-999, 999);
+    f64::from(duty) * f64::from(fs) * 1e-6
+}
+
+/// The voltage the bridge applied in the period a State frame reports: the driven voltage of the sent
+/// command (`sent`: recent `(seq, millivolts, amplifier on)`) whose `seq` the frame names as applied, or 0 V
+/// when the amplifier is off or that command is unknown. What a recording's `voltage_applied` holds.
+pub fn applied_voltage_v(sent: &[(u32, i16, bool)], state: &State, info: &Info) -> f64 {
+    if !state.has(status::AMP_ENABLED) {
+        return 0.0;
+    }
+    sent.iter()
+        .find(|(seq, _, amp)| *seq == state.applied_seq && *amp)
+        .map_or(0.0, |(_, mv, _)| driven_voltage_v(*mv, info))
 }
 
 #[cfg(test)]

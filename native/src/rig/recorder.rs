@@ -26,6 +26,7 @@ use crate::error::{CliError, CliResult};
 use lab_core::dataset::{columns, CsvRowWriter, Sample};
 use lab_core::protocol::frame::{status, Command, Info};
 use lab_core::protocol::host::Sample as LinkSample;
+use lab_core::rig::host_step::applied_voltage_v;
 use lab_core::rig::RowData;
 use lab_core::systems::MotorModel;
 use std::fs::File;
@@ -48,8 +49,8 @@ pub struct Recorder {
     rows: u64,
     started: bool,
     motor: MotorModel,
-    max_mv: i32,
-    full_scale_mv: i32,
+    /// The bridge's Info (its voltage limit and full scale), from `start`.
+    info: Option<Info>,
     sent: [(u32, i16, bool); SENT_RING],
     sent_next: usize,
 }
@@ -74,8 +75,7 @@ impl Recorder {
             rows: 0,
             started: false,
             motor: MotorModel { force_per_volt: 0.0, back_emf_damping: 0.0, voltage_limit_v: 0.0 },
-            max_mv: 0,
-            full_scale_mv: 1,
+            info: None,
             sent: [(u32::MAX, 0, false); SENT_RING],
             sent_next: 0,
         })
@@ -99,8 +99,7 @@ impl Recorder {
     /// Write the comments (`key=value` lines) and the header, for a rig with this bridge and motor.
     pub fn start(&mut self, comments: &[String], info: &Info, motor: MotorModel) -> std::io::Result<()> {
         self.motor = motor;
-        self.max_mv = i32::from(info.max_voltage_mv);
-        self.full_scale_mv = i32::from(info.full_scale_mv.max(1));
+        self.info = Some(*info);
         let mut text = String::new();
         for c in comments {
             text.push_str("# ");
@@ -121,15 +120,6 @@ impl Recorder {
         self.sent_next = (self.sent_next + 1) % SENT_RING;
     }
 
-    /// The voltage the bridge drives for a millivolt command: clamp, round to the duty grid (§5.5).
-    fn driven_v(&self, mv: i16) -> f64 {
-        let mv = i32::from(mv).clamp(-self.max_mv, self.max_mv);
-        let fs = self.full_scale_mv;
-        let half = if mv >= 0 { fs / 2 } else { -(fs / 2) };
-        let duty = ((mv * 1000 + half) / fs).clamp(-999, 999);
-        f64::from(duty) * f64::from(fs) * 1e-6
-    }
-
     /// Write the row of one sample: `row` from the session, `sample` the State frame, `sent` the command
     /// that answered it. One `write` call per line.
     pub fn write(&mut self, row: &RowData, sample: &LinkSample, sent: &Command) -> std::io::Result<()> {
@@ -137,14 +127,7 @@ impl Recorder {
             return Ok(());
         }
         let st = sample.state;
-        let applied_v = if st.has(status::AMP_ENABLED) {
-            self.sent
-                .iter()
-                .find(|(seq, _, amp)| *seq == st.applied_seq && *amp)
-                .map_or(0.0, |(_, mv, _)| self.driven_v(*mv))
-        } else {
-            0.0
-        };
+        let applied_v = self.info.map_or(0.0, |info| applied_voltage_v(&self.sent, &st, &info));
         let voltage = if sent.amp_enable() { f64::from(sent.motor) * 1e-3 } else { 0.0 };
         let tau0 = if st.has(status::AMP_ENABLED) { self.motor.force(applied_v, row.dq[0]) } else { 0.0 };
         let s = Sample { t: row.t_s, q: row.q, dq: row.dq, ddq: row.ddq, tau: [tau0, 0.0] };
