@@ -1,4 +1,5 @@
 // Browser end-to-end tests of DeLaN Lab. Usage: node tests/e2e/run.mjs [--dist DIR] [--out DIR] [--only NAME]
+//   [--group page|rig|all]: the page's own tests, the Rig tab's against the emulated rig (real time), or both (default).
 // Serves the Trunk build (dist/) itself and drives Debian's chromium through playwright-core.
 import fs from 'node:fs';
 import os from 'node:os';
@@ -15,6 +16,11 @@ const opt = (name, dflt) => { const i = argv.indexOf(name); return i >= 0 ? argv
 const dist = path.resolve(opt('--dist', path.join(here, '..', '..', 'dist')));
 const outDir = path.resolve(opt('--out', path.join(here, '..', '..', 'target', 'e2e')));
 const only = opt('--only', undefined);
+const group = opt('--group', 'all');
+if (!['page', 'rig', 'all'].includes(group)) {
+  console.error(`--group ${group}: expected page, rig or all`);
+  process.exit(2);
+}
 // lab-native for the round trips between the page and the command line (cargo builds it in the test step).
 const labNative = path.resolve(opt('--lab-native', process.env.LAB_NATIVE || path.join(here, '..', '..', 'target', 'debug', 'lab-native')));
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'lab-e2e-'));
@@ -42,7 +48,7 @@ async function waitBalanced(page, seconds, timeout) {
   await page.waitForFunction((s) => window.__held > s, seconds, { timeout });
 }
 
-const tests = [
+const pageTests = () => [
   ['page loads without console errors and reports its renderer', async () => {
     const { page, problems } = await openLab(browser, server.url);
     await waitSimTime(page, 1.0);
@@ -417,7 +423,10 @@ const tests = [
     }
   }],
   ...layoutTests({ browser, server, outDir, dist }),
-  ...rigTests({ browser, server, outDir, labNative, tmp }),
+];
+const tests = [
+  ...(group === 'rig' ? [] : pageTests()),
+  ...(group === 'page' ? [] : rigTests({ browser, server, outDir, labNative, tmp })),
 ];
 
 let failed = 1;

@@ -1,5 +1,6 @@
 //! `cargo xtask test`: every check of the project, in the order CI runs them.
 
+use crate::schedule::{self, Out};
 use crate::tools::{self, Need, Toolbox};
 use std::process::Command;
 use std::time::Instant;
@@ -12,52 +13,136 @@ struct Step {
     name: &'static str,
     what: &'static str,
     needs: &'static [Need],
+    /// The build it shares ([`schedule`]): `native` (`target/`), `web` ([`WEB_TARGET_DIR`]),
+    /// `firmware` (its own workspace), `browser` / `browser-rig` (a Chromium each).
+    lane: &'static str,
+    /// Steps of other lanes it needs (the browser tests need the page and `lab-native`).
+    after: &'static [&'static str],
+    /// Compile-only: runs at a lower CPU priority beside the steps that measure in real time.
+    niced: bool,
 }
 
+/// The web lane's cargo target directory (relative to the workspace root): its wasm32 builds run at
+/// the same time as the native lane's, and cargo locks a target directory for one build at a time.
+pub const WEB_TARGET_DIR: &str = "target/web-lane";
+
+const NATIVE: &str = "native";
+const WEB: &str = "web";
+
 const STEPS: &[Step] = &[
-    Step { name: "fmt", what: "cargo fmt --check", needs: &[] },
-    Step { name: "clippy", what: "clippy -D warnings, native, all targets", needs: &[] },
-    Step { name: "clippy-wasm", what: "clippy -D warnings for wasm32 (lab-core, lab-web, lab-web-view, lab-web-rig)", needs: &[Need::WasmTarget] },
+    Step { name: "fmt", what: "cargo fmt --check", needs: &[], lane: NATIVE, after: &[], niced: false },
     Step {
         name: "core-deps",
         what: "lab-core's dependency tree has no web-sys/js-sys/wasm-bindgen/wgpu/serialport",
         needs: &[],
+        lane: NATIVE,
+        after: &[],
+        niced: false,
     },
     Step {
         name: "layers",
-        what: "lab-core's imports only point down ARCHITECTURE.md's layer table (a planted upward import must fail first)",
+        what:
+            "lab-core's imports only point down ARCHITECTURE.md's layer table (a planted upward import must fail first)",
         needs: &[],
+        lane: NATIVE,
+        after: &[],
+        niced: false,
+    },
+    Step {
+        name: "build",
+        what: "the native test binaries and lab-native (cargo test --workspace --no-run)",
+        needs: &[],
+        lane: NATIVE,
+        after: &[],
+        niced: true,
+    },
+    Step {
+        name: "test",
+        what: "native tests (cargo nextest run --workspace + the doc tests; cargo test --workspace without nextest)",
+        needs: &[],
+        lane: NATIVE,
+        after: &[],
+        niced: false,
+    },
+    Step {
+        name: "clippy",
+        what: "clippy -D warnings, native, all targets",
+        needs: &[],
+        lane: NATIVE,
+        after: &[],
+        niced: true,
     },
     Step {
         name: "doc",
-        what: "cargo doc --no-deps -D warnings: the workspace, and lab-core/lab-web/worker/view/rig-worker for wasm32 (a planted broken link must fail first)",
+        what: "cargo doc --no-deps -D warnings for the workspace (a planted broken link must fail first)",
+        needs: &[],
+        lane: NATIVE,
+        after: &[],
+        niced: true,
+    },
+    Step {
+        name: "web-build",
+        what: "trunk build --release (the page, for the browser tests)",
+        needs: &[Need::WasmTarget, Need::WasmBindgen, Need::Trunk],
+        lane: WEB,
+        after: &[],
+        niced: true,
+    },
+    Step {
+        name: "clippy-wasm",
+        what: "clippy -D warnings for wasm32 (lab-core, lab-web, lab-web-view, lab-web-rig)",
         needs: &[Need::WasmTarget],
+        lane: WEB,
+        after: &[],
+        niced: true,
+    },
+    Step {
+        name: "doc-wasm",
+        what: "cargo doc --no-deps -D warnings for wasm32: lab-core, lab-web, worker, view, rig-worker",
+        needs: &[Need::WasmTarget],
+        lane: WEB,
+        after: &[],
+        niced: true,
+    },
+    Step {
+        name: "wasm-test",
+        what: "wasm-pack test --node core and web/view (the page's view geometry, without wgpu)",
+        needs: &[Need::WasmTarget, Need::WasmBindgen, Need::WasmPack],
+        lane: WEB,
+        after: &[],
+        niced: true,
     },
     Step {
         name: "no-std",
         what: "lab-core builds without std for wasm32 (for bare metal, thumbv6m, the `firmware` step builds it)",
         needs: &[Need::WasmTarget],
+        lane: WEB,
+        after: &[],
+        niced: true,
     },
     Step {
         name: "firmware",
         what: "the QUBE bridge firmware builds for the RP2040 (UF2 written, size printed), fmt + clippy",
         needs: &[Need::FirmwareTarget],
-    },
-    Step { name: "test", what: "native tests (cargo test --workspace)", needs: &[] },
-    Step {
-        name: "wasm-test",
-        what: "wasm-pack test --node core and web/view (the page's view geometry, without wgpu)",
-        needs: &[Need::WasmTarget, Need::WasmBindgen, Need::WasmPack],
-    },
-    Step {
-        name: "web-build",
-        what: "trunk build --release",
-        needs: &[Need::WasmTarget, Need::WasmBindgen, Need::Trunk],
+        lane: "firmware",
+        after: &[],
+        niced: true,
     },
     Step {
         name: "e2e",
-        what: "browser end-to-end tests (playwright-core + headless chromium)",
+        what: "browser end-to-end tests of the page (playwright-core + headless chromium)",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
+        lane: "browser",
+        after: &["web-build", "build"],
+        niced: false,
+    },
+    Step {
+        name: "e2e-rig",
+        what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
+        needs: &[Need::Node, Need::Chromium, Need::Playwright],
+        lane: "browser-rig",
+        after: &["web-build", "build"],
+        niced: false,
     },
 ];
 
@@ -77,14 +162,18 @@ fn parse_list(v: Option<&String>) -> Result<Vec<String>, String> {
 pub fn run(args: &[String]) -> Result<(), String> {
     let mut only: Option<Vec<String>> = None;
     let mut skip: Vec<String> = Vec::new();
+    let mut one_at_a_time = false;
     let mut it = args.iter();
     while let Some(a) = it.next() {
         match a.as_str() {
             "--only" => only = Some(parse_list(it.next())?),
             "--skip" => skip = parse_list(it.next())?,
+            "--serial" => one_at_a_time = true,
             "--list" => {
                 for s in STEPS {
-                    println!("{:<12} {}", s.name, s.what);
+                    let after =
+                        if s.after.is_empty() { String::new() } else { format!(", after {}", s.after.join(", ")) };
+                    println!("{:<12} [{}{after}] {}", s.name, s.lane, s.what);
                 }
                 return Ok(());
             }
@@ -110,24 +199,28 @@ pub fn run(args: &[String]) -> Result<(), String> {
     tb.ensure(&needs)?;
     tb.report();
 
-    let mut timings = Vec::new();
-    for step in &selected {
-        println!("\n==> [{}] {}", step.name, step.what);
-        let t = Instant::now();
-        let r = run_step(&tb, step.name);
-        let secs = t.elapsed().as_secs_f64();
-        timings.push((step.name, secs, r.is_ok()));
-        if let Err(e) = r {
-            print_summary(&tb, &timings, t_all.elapsed().as_secs_f64());
-            return Err(format!("step `{}` failed: {e}", step.name));
-        }
-    }
+    let jobs: Vec<schedule::Job> = selected
+        .iter()
+        .map(|s| schedule::Job { name: s.name, what: s.what, lane: s.lane, after: s.after, niced: s.niced })
+        .collect();
+    let run_one = |name: &str, out: &Out| run_step(&tb, name, out);
+    let (timings, result) = if one_at_a_time || jobs.len() == 1 {
+        schedule::serial(&jobs, run_one)
+    } else {
+        let logs = tools::workspace_root().join("target/xtask-test");
+        println!(
+            "\n==> {} steps in lanes side by side; each step's log is printed when it ends (also in {})",
+            jobs.len(),
+            logs.display()
+        );
+        schedule::lanes(&jobs, &logs, run_one)
+    };
     print_summary(&tb, &timings, t_all.elapsed().as_secs_f64());
-    Ok(())
+    result
 }
 
-fn print_summary(tb: &Toolbox, timings: &[(&str, f64, bool)], total: f64) {
-    println!("\n==> summary");
+fn print_summary(tb: &Toolbox, timings: &[schedule::Timing], total: f64) {
+    println!("\n==> summary (each step's own wall time; steps of different lanes overlap)");
     let installs: f64 = tb.installs.iter().map(|(_, s)| s).sum();
     if installs > 0.0 {
         println!("    {installs:>7.1} s  installing tools");
@@ -138,36 +231,36 @@ fn print_summary(tb: &Toolbox, timings: &[(&str, f64, bool)], total: f64) {
     for m in &tb.missing_optional {
         println!("    skipped: {m}");
     }
-    println!("    {total:>7.1} s  total");
-}
-
-fn check(mut cmd: Command) -> Result<(), String> {
-    cmd.current_dir(tools::workspace_root());
-    let shown = std::iter::once(cmd.get_program())
-        .chain(cmd.get_args())
-        .map(|a| a.to_string_lossy().into_owned())
-        .collect::<Vec<_>>()
-        .join(" ");
-    println!("    $ {shown}");
-    let status = cmd.status().map_err(|e| format!("cannot run {shown}: {e}"))?;
-    if status.success() {
-        Ok(())
-    } else {
-        Err(format!("{shown} exited with {status}"))
-    }
+    println!("    {total:>7.1} s  total (wall)");
 }
 
 fn cargo(tb: &Toolbox, args: &[&str]) -> Command {
     let mut c = tb.command("cargo");
-    c.args(args);
+    c.args(args).current_dir(tools::workspace_root());
     c
 }
 
-fn run_step(tb: &Toolbox, name: &str) -> Result<(), String> {
+/// A command of the web lane: cargo's target directory is [`WEB_TARGET_DIR`].
+fn web(mut c: Command) -> Command {
+    c.env("CARGO_TARGET_DIR", tools::workspace_root().join(WEB_TARGET_DIR)).current_dir(tools::workspace_root());
+    c
+}
+
+/// Whether `cargo nextest` runs here (the machines' image has it; a bare rustup install does not).
+fn has_nextest(tb: &Toolbox) -> bool {
+    tb.command("cargo")
+        .args(["nextest", "--version"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
     match name {
-        "fmt" => check(cargo(tb, &["fmt", "--all", "--", "--check"])),
-        "clippy" => check(cargo(tb, &["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])),
-        "clippy-wasm" => check(cargo(
+        "fmt" => out.run(cargo(tb, &["fmt", "--all", "--", "--check"])),
+        "clippy" => out.run(cargo(tb, &["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])),
+        "clippy-wasm" => out.run(web(cargo(
             tb,
             &[
                 "clippy",
@@ -187,14 +280,15 @@ fn run_step(tb: &Toolbox, name: &str) -> Result<(), String> {
                 "-D",
                 "warnings",
             ],
-        )),
-        "core-deps" => core_deps(tb),
-        "layers" => layers(),
-        "doc" => doc(tb),
+        ))),
+        "core-deps" => core_deps(tb, out),
+        "layers" => layers(out),
+        "doc" => doc(tb, out),
+        "doc-wasm" => doc_wasm(tb, out),
         // Bare metal without std (thumbv6m, the RP2040) is the `firmware` step's proof: the bridge
         // firmware depends on lab-core with `default-features = false, features = ["libm"]`, the same
         // feature set as here, and builds it for thumbv6m-none-eabi (issue 16, item 7).
-        "no-std" => check(cargo(
+        "no-std" => out.run(web(cargo(
             tb,
             &[
                 "build",
@@ -208,45 +302,59 @@ fn run_step(tb: &Toolbox, name: &str) -> Result<(), String> {
                 "libm",
                 "--locked",
             ],
-        )),
+        ))),
         "firmware" => {
-            crate::firmware::build(tb)?;
-            crate::firmware::lint(tb)
+            crate::firmware::build(tb, out)?;
+            crate::firmware::lint(tb, out)
         }
-        "test" => check(cargo(tb, &["test", "--workspace", "--locked"])),
+        "build" => out.run(cargo(tb, &["test", "--workspace", "--no-run", "--locked"])),
+        "test" => {
+            if has_nextest(tb) {
+                // Every test of every binary in one queue over both cores (`cargo test` runs the
+                // binaries one after another, so one long test held a core idle); doc tests apart.
+                out.run(cargo(tb, &["nextest", "run", "--workspace", "--locked", "--no-fail-fast"]))?;
+                out.run(cargo(tb, &["test", "--workspace", "--doc", "--locked"]))
+            } else {
+                out.line("    (no cargo-nextest here: cargo test, one test binary after another)");
+                out.run(cargo(tb, &["test", "--workspace", "--locked"]))
+            }
+        }
         "wasm-test" => {
             for krate in ["core", "web/view"] {
                 let mut c = tb.command("wasm-pack");
                 c.args(["test", "--node", krate]);
-                check(c)?;
+                out.run(web(c))?;
             }
             Ok(())
         }
         "web-build" => {
             let mut c = tb.command("trunk");
             c.args(["build", "--release", "--locked"]);
-            check(c)
+            out.run(web(c))
         }
-        "e2e" => {
+        "e2e" | "e2e-rig" => {
             let root = tools::workspace_root();
+            let (group, dir) = if name == "e2e" { ("page", "target/e2e") } else { ("rig", "target/e2e-rig") };
             let mut c = tb.command("node");
             c.arg(root.join("tests/e2e/run.mjs"))
                 .arg("--dist")
                 .arg(root.join("dist"))
                 .arg("--out")
-                .arg(root.join("target/e2e"))
+                .arg(root.join(dir))
                 .arg("--lab-native")
                 .arg(root.join("target/debug/lab-native"))
+                .arg("--group")
+                .arg(group)
                 .env("CHROMIUM", tools::chromium_path());
-            check(c)?;
-            println!("    screenshots: {}", root.join("target/e2e").display());
+            out.run(c)?;
+            out.line(format!("    screenshots: {}", root.join(dir).display()));
             Ok(())
         }
         other => Err(format!("no such step {other}")),
     }
 }
 
-fn core_deps(tb: &Toolbox) -> Result<(), String> {
+fn core_deps(tb: &Toolbox, log: &Out) -> Result<(), String> {
     for target in ["wasm32-unknown-unknown", "all"] {
         let out = tb
             .command("cargo")
@@ -267,27 +375,27 @@ fn core_deps(tb: &Toolbox) -> Result<(), String> {
             ));
         }
         let n = tree.lines().filter(|l| !l.trim().is_empty()).count();
-        println!("    ok: {n} crates in lab-core's tree for target {target}, none platform-specific");
+        log.line(format!("    ok: {n} crates in lab-core's tree for target {target}, none platform-specific"));
     }
     Ok(())
 }
 
 /// ARCHITECTURE.md's layer table against every `crate::` path in `core/src/` ([`crate::layers`]).
-fn layers() -> Result<(), String> {
+fn layers(out: &Out) -> Result<(), String> {
     crate::layers::planted_violation_is_caught()?;
-    println!("    ok: the checker fails a planted upward import (a `low` floor importing `high`)");
+    out.line("    ok: the checker fails a planted upward import (a `low` floor importing `high`)");
     let root = tools::workspace_root();
     let md = std::fs::read_to_string(root.join("ARCHITECTURE.md")).map_err(|e| format!("ARCHITECTURE.md: {e}"))?;
     let (table, summary) = crate::layers::check_tree(&md, &root.join("core/src"))?;
     for line in table.describe() {
-        println!("    {line}");
+        out.line(format!("    {line}"));
     }
-    println!(
+    out.line(format!(
         "    ok: {} files, {} imports across modules, none up a floor ({} floors)",
         summary.files,
         summary.cross,
         table.floors.len()
-    );
+    ));
     Ok(())
 }
 
@@ -296,21 +404,26 @@ fn layers() -> Result<(), String> {
 /// of the environment (and `CARGO_ENCODED_RUSTDOCFLAGS`, which would take precedence).
 const RUSTDOCFLAGS: &str = "-D warnings";
 
-/// `cargo doc --no-deps --workspace` with [`RUSTDOCFLAGS`], then the wasm32 crates again for
-/// `wasm32-unknown-unknown` (lab-web's page modules exist only there), after proving on a one-line
-/// crate that the same command and flags fail on a broken intra-doc link.
+/// `cargo doc --no-deps --workspace` with [`RUSTDOCFLAGS`], after proving on a one-line crate that
+/// the same command and flags fail on a broken intra-doc link ([`doc_wasm`] documents the wasm32
+/// crates, whose page modules exist only there).
 ///
 /// Not covered: `firmware/qube-bridge` and `core/fuzz` are their own workspaces, not members of this
 /// one (a bare-metal binary linted by the `firmware` step; a nightly libFuzzer target).
-fn doc(tb: &Toolbox) -> Result<(), String> {
+fn doc(tb: &Toolbox, out: &Out) -> Result<(), String> {
     let root = tools::workspace_root();
     planted_broken_link_fails(tb.command("cargo"), &root.join("target/xtask-doc-probe"))?;
-    println!("    ok: a planted broken intra-doc link fails `cargo doc` with RUSTDOCFLAGS=\"{RUSTDOCFLAGS}\"");
-    println!("    RUSTDOCFLAGS=\"{RUSTDOCFLAGS}\"");
+    out.line(format!("    ok: a planted broken intra-doc link fails `cargo doc` with RUSTDOCFLAGS=\"{RUSTDOCFLAGS}\""));
+    out.line(format!("    RUSTDOCFLAGS=\"{RUSTDOCFLAGS}\""));
     let mut host = cargo(tb, &["doc", "--no-deps", "--workspace", "--locked"]);
     host.env("RUSTDOCFLAGS", RUSTDOCFLAGS).env_remove("CARGO_ENCODED_RUSTDOCFLAGS");
-    check(host)?;
-    let mut wasm = cargo(
+    out.run(host)
+}
+
+/// The wasm32 crates documented for `wasm32-unknown-unknown` with [`RUSTDOCFLAGS`], in the web lane.
+fn doc_wasm(tb: &Toolbox, out: &Out) -> Result<(), String> {
+    out.line(format!("    RUSTDOCFLAGS=\"{RUSTDOCFLAGS}\""));
+    let mut wasm = web(cargo(
         tb,
         &[
             "doc",
@@ -329,9 +442,9 @@ fn doc(tb: &Toolbox) -> Result<(), String> {
             "wasm32-unknown-unknown",
             "--locked",
         ],
-    );
+    ));
     wasm.env("RUSTDOCFLAGS", RUSTDOCFLAGS).env_remove("CARGO_ENCODED_RUSTDOCFLAGS");
-    check(wasm)
+    out.run(wasm)
 }
 
 /// Write a one-function crate whose doc links to the missing `NoSuchThing` into `probe` and document

@@ -2,6 +2,7 @@
 //! its UF2 next to the ELF and print how much flash and RAM it uses. Also the `firmware` step of
 //! `cargo xtask test`.
 
+use crate::schedule::Out;
 use crate::tools::{self, Toolbox};
 use crate::uf2;
 use std::path::PathBuf;
@@ -12,34 +13,23 @@ const RAM_BYTES: u64 = 264 * 1024;
 const RAM_START: u32 = 0x2000_0000;
 
 /// Check the firmware's formatting and lints (its own workspace, outside the lab's `fmt`/`clippy` steps).
-pub fn lint(tb: &Toolbox) -> Result<(), String> {
+pub fn lint(tb: &Toolbox, out: &Out) -> Result<(), String> {
     let dir = tools::workspace_root().join("firmware/qube-bridge");
     for args in [&["fmt", "--check"][..], &["clippy", "--release", "--locked", "--", "-D", "warnings"][..]] {
-        println!("    $ (cd firmware/qube-bridge && cargo {})", args.join(" "));
-        let status =
-            tb.command("cargo").args(args).current_dir(&dir).status().map_err(|e| format!("cannot run cargo: {e}"))?;
-        if !status.success() {
-            return Err(format!("`cargo {}` in firmware/qube-bridge exited with {status}", args.join(" ")));
-        }
+        let mut c = tb.command("cargo");
+        c.args(args).current_dir(&dir);
+        out.run(c)?;
     }
     Ok(())
 }
 
 /// Build the firmware and write its UF2; returns the UF2's path.
-pub fn build(tb: &Toolbox) -> Result<PathBuf, String> {
+pub fn build(tb: &Toolbox, out: &Out) -> Result<PathBuf, String> {
     let dir = tools::workspace_root().join("firmware/qube-bridge");
     // The firmware's own `.cargo/config.toml` (target, linker scripts) applies from its directory.
-    let cargo_in_firmware = |args: &[&str]| -> Result<(), String> {
-        println!("    $ (cd firmware/qube-bridge && cargo {})", args.join(" "));
-        let status =
-            tb.command("cargo").args(args).current_dir(&dir).status().map_err(|e| format!("cannot run cargo: {e}"))?;
-        if status.success() {
-            Ok(())
-        } else {
-            Err(format!("`cargo {}` in firmware/qube-bridge exited with {status}", args.join(" ")))
-        }
-    };
-    cargo_in_firmware(&["build", "--release", "--locked"])?;
+    let mut c = tb.command("cargo");
+    c.args(["build", "--release", "--locked"]).current_dir(&dir);
+    out.run(c)?;
     let elf_path = dir.join("target/thumbv6m-none-eabi/release/qube-bridge");
     let elf = std::fs::read(&elf_path).map_err(|e| format!("{}: {e}", elf_path.display()))?;
     let segments = uf2::load_segments(&elf).map_err(|e| format!("{}: {e}", elf_path.display()))?;
@@ -47,18 +37,18 @@ pub fn build(tb: &Toolbox) -> Result<PathBuf, String> {
     let uf2_path = elf_path.with_extension("uf2");
     std::fs::write(&uf2_path, &image).map_err(|e| format!("{}: {e}", uf2_path.display()))?;
     let (flash, ram) = uf2::usage(&segments, RAM_START);
-    println!(
+    out.line(format!(
         "    firmware: flash {:.1} KiB of {} KiB ({:.1} %), static RAM {:.1} KiB of {} KiB (+ stack)",
         flash as f64 / 1024.0,
         FLASH_BYTES / 1024,
         100.0 * flash as f64 / FLASH_BYTES as f64,
         ram as f64 / 1024.0,
         RAM_BYTES / 1024
-    );
-    println!(
+    ));
+    out.line(format!(
         "    UF2: {} ({} blocks) — hold BOOTSEL, plug the Pico in, copy it onto RPI-RP2 (docs/rig-setup.md)",
         uf2_path.display(),
         image.len() / 512
-    );
+    ));
     Ok(uf2_path)
 }

@@ -1,7 +1,8 @@
 //! Project automation for DeLaN Lab — the README's two commands and their helpers.
 //!
 //! * `cargo xtask serve [--port 8080]` — build the browser lab and serve it at `http://127.0.0.1:8080`.
-//! * `cargo xtask test [--only a,b] [--skip a,b] [--list]` — every check CI runs, in order.
+//! * `cargo xtask test [--only a,b] [--skip a,b] [--serial] [--list]` — every check CI runs: lanes of
+//!   steps side by side ([`schedule`]), or one step at a time with `--serial`.
 //! * `cargo xtask install` — only install the pinned tools the other commands need.
 //! * `cargo xtask firmware` — build `firmware/qube-bridge` for the RP2040 and write its UF2.
 //! * `cargo xtask bench [--quick]` — every benchmark, side by side with the JAX anchor (not a test).
@@ -15,6 +16,7 @@ mod bench;
 mod checks;
 mod firmware;
 mod layers;
+mod schedule;
 mod tools;
 mod uf2;
 
@@ -26,7 +28,7 @@ fn usage() -> &'static str {
      commands:\n  \
      serve [--port N]              build the lab and serve it at http://127.0.0.1:N (default 8080)\n  \
      dist [--out DIR]              a static folder for any static host (default target/dist)\n  \
-     test [--only S,..] [--skip S,..] [--list]\n                                run every check (the README's test command; .ci/run calls it)\n  \
+     test [--only S,..] [--skip S,..] [--serial] [--list]\n                                run every check (the README's test command; .ci/run calls it)\n  \
      install                       install the pinned tools only\n  \
      firmware                      build the QUBE bridge firmware (RP2040) and write its UF2\n  \
      bench [--quick]               every benchmark, beside the JAX anchor, into target/bench/summary.json\n  \
@@ -70,7 +72,7 @@ fn firmware_cmd(args: &[String]) -> Result<(), String> {
     let mut tb = tools::Toolbox::new()?;
     tb.ensure(&[tools::Need::FirmwareTarget])?;
     tb.report();
-    firmware::build(&tb).map(|_| ())
+    firmware::build(&tb, &schedule::Out::terminal()).map(|_| ())
 }
 
 fn install() -> Result<(), String> {

@@ -1,0 +1,381 @@
+//! Running the suite's steps: one at a time with live output, or as lanes side by side.
+//!
+//! A *lane* is a sequence of steps that share one build (a cargo target directory or a browser); the
+//! lanes run at the same time, each step waiting for the steps it names in `after`. On two cores this
+//! fills what one lane leaves idle — a link step, a crate that builds on one core, a browser test that
+//! waits on real time — which the one-at-a-time suite spent idle (issue 16, item 7; BENCHMARKS.md
+//! "The test suite on a fresh clone"). A step in a lane writes its output to
+//! `target/xtask-test/<step>.log`, which is printed whole when the step ends, so the logs of steps
+//! running at the same time never interleave.
+//!
+//! Compile-only steps run at a lower CPU priority (`nice -n 10`) so the steps that measure something
+//! in real time (the native tests' emulated rig, the browser) get the cores when they need them.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// What the steps of a run share: whether the run was cancelled, and the children now running (so a
+/// failed step can stop the others, with everything they started).
+#[derive(Default)]
+pub struct Control {
+    cancelled: AtomicBool,
+    running: Mutex<Vec<u32>>,
+}
+
+impl Control {
+    /// Stop every running child and its descendants; no new command starts after this.
+    pub fn cancel(&self) {
+        self.cancelled.store(true, Ordering::SeqCst);
+        let pids: Vec<u32> = self.running.lock().map(|r| r.clone()).unwrap_or_default();
+        let mut all = Vec::new();
+        for pid in pids {
+            descendants(pid, &mut all);
+            all.push(pid);
+        }
+        if !all.is_empty() {
+            let _ =
+                Command::new("kill").arg("-TERM").args(all.iter().map(u32::to_string)).stderr(Stdio::null()).status();
+        }
+    }
+
+    fn is_cancelled(&self) -> bool {
+        self.cancelled.load(Ordering::SeqCst)
+    }
+}
+
+/// Every descendant of `pid`, from `/proc/<pid>/task/*/children` (Linux), deepest last.
+fn descendants(pid: u32, out: &mut Vec<u32>) {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else { return };
+    for task in tasks.flatten() {
+        let Ok(children) = std::fs::read_to_string(task.path().join("children")) else { continue };
+        for child in children.split_whitespace().filter_map(|c| c.parse::<u32>().ok()) {
+            out.push(child);
+            descendants(child, out);
+        }
+    }
+}
+
+/// Where a step's output goes.
+enum Sink {
+    /// The terminal, live (one step at a time).
+    Terminal,
+    /// A log file, printed when the step ends.
+    File(Mutex<File>),
+}
+
+/// A step's output and the commands it runs.
+pub struct Out {
+    sink: Sink,
+    control: Arc<Control>,
+    niced: bool,
+}
+
+impl Out {
+    /// Live output on the terminal, normal priority.
+    pub fn terminal() -> Self {
+        Self { sink: Sink::Terminal, control: Arc::new(Control::default()), niced: false }
+    }
+
+    fn to_file(path: &Path, control: Arc<Control>, niced: bool) -> Result<Self, String> {
+        let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(Self { sink: Sink::File(Mutex::new(file)), control, niced })
+    }
+
+    /// One line of the step's own output.
+    pub fn line(&self, text: impl AsRef<str>) {
+        match &self.sink {
+            Sink::Terminal => println!("{}", text.as_ref()),
+            Sink::File(f) => {
+                if let Ok(mut f) = f.lock() {
+                    let _ = writeln!(f, "{}", text.as_ref());
+                }
+            }
+        }
+    }
+
+    /// Run `cmd` to the end with its output in this step's output; an error unless it exits with 0.
+    pub fn run(&self, cmd: Command) -> Result<(), String> {
+        let shown = shown(&cmd);
+        let dir = cmd.get_current_dir().map(|d| format!(" (in {})", d.display())).unwrap_or_default();
+        self.line(format!("    $ {shown}{dir}"));
+        let status = self.spawn(cmd)?.wait().map_err(|e| format!("cannot wait for {shown}: {e}"));
+        let status = self.finish(status)?;
+        if status.success() {
+            Ok(())
+        } else if self.control.is_cancelled() {
+            Err(format!("{shown} was stopped (another step failed)"))
+        } else {
+            Err(format!("{shown} exited with {status}"))
+        }
+    }
+
+    fn spawn(&self, cmd: Command) -> Result<Child, String> {
+        if self.control.is_cancelled() {
+            return Err("cancelled: another step failed".into());
+        }
+        let shown = shown(&cmd);
+        let mut cmd = if self.niced { niced(&cmd) } else { cmd };
+        if let Sink::File(f) = &self.sink {
+            let f = f.lock().map_err(|_| "log file lock poisoned".to_string())?;
+            let out = f.try_clone().map_err(|e| format!("log file: {e}"))?;
+            let err = f.try_clone().map_err(|e| format!("log file: {e}"))?;
+            cmd.stdout(out).stderr(err).stdin(Stdio::null());
+        }
+        let child = cmd.spawn().map_err(|e| format!("cannot run {shown}: {e}"))?;
+        if let Ok(mut r) = self.control.running.lock() {
+            r.push(child.id());
+        }
+        Ok(child)
+    }
+
+    fn finish<T>(&self, r: Result<T, String>) -> Result<T, String> {
+        // The child has exited: forget it (its pid may be reused).
+        if let Ok(mut running) = self.control.running.lock() {
+            running.retain(|pid| Path::new(&format!("/proc/{pid}")).exists());
+        }
+        r
+    }
+}
+
+/// `nice -n 10 <cmd>`, with `cmd`'s arguments, environment changes and directory.
+fn niced(cmd: &Command) -> Command {
+    let mut c = Command::new("nice");
+    c.args(["-n", "10"]).arg(cmd.get_program()).args(cmd.get_args());
+    for (k, v) in cmd.get_envs() {
+        match v {
+            Some(v) => c.env(k, v),
+            None => c.env_remove(k),
+        };
+    }
+    if let Some(d) = cmd.get_current_dir() {
+        c.current_dir(d);
+    }
+    c
+}
+
+/// A command as a shell line, for the log.
+pub fn shown(cmd: &Command) -> String {
+    std::iter::once(cmd.get_program())
+        .chain(cmd.get_args())
+        .map(|a| a.to_string_lossy().into_owned())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// One step to schedule.
+pub struct Job {
+    /// The step's name.
+    pub name: &'static str,
+    /// What it checks (printed in its header).
+    pub what: &'static str,
+    /// Its lane: the steps of one lane run one after another, in order.
+    pub lane: &'static str,
+    /// Steps (of other lanes) that must have passed first, where they are part of the run.
+    pub after: &'static [&'static str],
+    /// Compile-only work: lower CPU priority.
+    pub niced: bool,
+}
+
+/// A finished step: name, seconds, passed.
+pub type Timing = (&'static str, f64, bool);
+
+/// Run `jobs` in order, one at a time, with live output; stops at the first failure.
+pub fn serial(jobs: &[Job], run: impl Fn(&str, &Out) -> Result<(), String>) -> (Vec<Timing>, Result<(), String>) {
+    let mut timings = Vec::new();
+    for job in jobs {
+        println!("\n==> [{}] {}", job.name, job.what);
+        let t = Instant::now();
+        let r = run(job.name, &Out::terminal());
+        timings.push((job.name, t.elapsed().as_secs_f64(), r.is_ok()));
+        if let Err(e) = r {
+            return (timings, Err(format!("step `{}` failed: {e}", job.name)));
+        }
+    }
+    (timings, Ok(()))
+}
+
+/// Run `jobs` lane by lane, the lanes side by side, each step's output into `logs/<name>.log` and
+/// printed when it ends. The first failure stops every running step and starts no more.
+pub fn lanes(
+    jobs: &[Job],
+    logs: &Path,
+    run: impl Fn(&str, &Out) -> Result<(), String> + Sync,
+) -> (Vec<Timing>, Result<(), String>) {
+    if let Err(e) = std::fs::create_dir_all(logs) {
+        return (Vec::new(), Err(format!("{}: {e}", logs.display())));
+    }
+    let control = Arc::new(Control::default());
+    let t0 = Instant::now();
+    let mut state: Vec<Phase> = jobs.iter().map(|_| Phase::Waiting).collect();
+    let mut timings = Vec::new();
+    let mut failure: Option<String> = None;
+    let run = &run;
+    std::thread::scope(|scope| {
+        let (tx, rx) = mpsc::channel::<(usize, f64, Result<(), String>)>();
+        loop {
+            if failure.is_none() {
+                for i in 0..jobs.len() {
+                    if state[i] != Phase::Waiting || !ready(jobs, &state, i) {
+                        continue;
+                    }
+                    let job = &jobs[i];
+                    let log = logs.join(format!("{}.log", job.name));
+                    let out = match Out::to_file(&log, control.clone(), job.niced) {
+                        Ok(o) => o,
+                        Err(e) => {
+                            failure = Some(e);
+                            break;
+                        }
+                    };
+                    state[i] = Phase::Running(Instant::now());
+                    println!(
+                        "==> [{}] started at {:.0} s ({} lane): {}",
+                        job.name,
+                        t0.elapsed().as_secs_f64(),
+                        job.lane,
+                        job.what
+                    );
+                    let tx = tx.clone();
+                    scope.spawn(move || {
+                        let t = Instant::now();
+                        let r = run(job.name, &out);
+                        let _ = tx.send((i, t.elapsed().as_secs_f64(), r));
+                    });
+                }
+            }
+            if !state.iter().any(|s| matches!(s, Phase::Running(_))) {
+                break;
+            }
+            match rx.recv_timeout(Duration::from_secs(120)) {
+                Ok((i, secs, r)) => {
+                    let job = &jobs[i];
+                    let ok = r.is_ok();
+                    state[i] = if ok { Phase::Passed } else { Phase::Failed };
+                    timings.push((job.name, secs, ok));
+                    let log = logs.join(format!("{}.log", job.name));
+                    println!(
+                        "\n==> [{}] {} in {secs:.1} s (at {:.0} s) — {}",
+                        job.name,
+                        if ok { "ok" } else { "FAILED" },
+                        t0.elapsed().as_secs_f64(),
+                        job.what
+                    );
+                    print_log(&log);
+                    if let Err(e) = r {
+                        if failure.is_none() {
+                            failure = Some(format!("step `{}` failed: {e}", job.name));
+                            control.cancel();
+                        }
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    let now: Vec<String> = jobs
+                        .iter()
+                        .zip(&state)
+                        .filter_map(|(j, s)| match s {
+                            Phase::Running(t) => Some(format!("{} ({:.0} s)", j.name, t.elapsed().as_secs_f64())),
+                            _ => None,
+                        })
+                        .collect();
+                    println!("    … at {:.0} s, running: {}", t0.elapsed().as_secs_f64(), now.join(", "));
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+        }
+    });
+    if failure.is_none() {
+        // A step that never became ready (a dependency cycle would be a bug in the step table).
+        if let Some((j, _)) = jobs.iter().zip(&state).find(|(_, s)| **s == Phase::Waiting) {
+            failure = Some(format!("step `{}` never became ready", j.name));
+        }
+    }
+    (timings, failure.map_or(Ok(()), Err))
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Phase {
+    Waiting,
+    Running(Instant),
+    Passed,
+    Failed,
+}
+
+/// Step `i` may start: its lane is free and its predecessors in the lane and its `after` steps passed.
+fn ready(jobs: &[Job], state: &[Phase], i: usize) -> bool {
+    let job = &jobs[i];
+    let lane_done = jobs[..i].iter().zip(state).all(|(j, s)| j.lane != job.lane || *s == Phase::Passed);
+    let after_done =
+        job.after.iter().all(|name| jobs.iter().zip(state).all(|(j, s)| j.name != *name || *s == Phase::Passed));
+    lane_done && after_done
+}
+
+fn print_log(path: &PathBuf) {
+    match std::fs::read_to_string(path) {
+        Ok(text) => {
+            for line in text.lines() {
+                println!("{line}");
+            }
+        }
+        Err(e) => println!("    (no log: {}: {e})", path.display()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn job(name: &'static str, lane: &'static str, after: &'static [&'static str]) -> Job {
+        Job { name, what: "", lane, after, niced: false }
+    }
+
+    #[test]
+    fn lanes_run_side_by_side_and_wait_for_their_dependencies() {
+        let jobs = [job("a1", "a", &[]), job("a2", "a", &[]), job("b1", "b", &[]), job("c1", "c", &["a1", "b1"])];
+        let logs = crate::tools::workspace_root().join("target/xtask-schedule-test");
+        let order = Mutex::new(Vec::new());
+        let (timings, r) = lanes(&jobs, &logs, |name, out| {
+            out.line(format!("hello from {name}"));
+            order.lock().unwrap().push(format!("{name}<"));
+            std::thread::sleep(Duration::from_millis(if name == "b1" { 300 } else { 50 }));
+            order.lock().unwrap().push(format!("{name}>"));
+            Ok(())
+        });
+        r.unwrap();
+        assert_eq!(timings.len(), 4);
+        let order = order.into_inner().unwrap();
+        let at = |s: &str| order.iter().position(|o| o == s).unwrap();
+        // a and b overlap; a2 follows a1; c1 waits for both a1 and b1.
+        assert!(at("b1<") < at("a1>") && at("a1>") < at("a2<"), "{order:?}");
+        assert!(at("c1<") > at("b1>") && at("c1<") > at("a1>"), "{order:?}");
+        assert_eq!(std::fs::read_to_string(logs.join("c1.log")).unwrap(), "hello from c1\n");
+    }
+
+    #[test]
+    fn a_failure_stops_the_running_steps_and_starts_no_more() {
+        let jobs = [job("slow", "a", &[]), job("bad", "b", &[]), job("never", "a", &[])];
+        let logs = crate::tools::workspace_root().join("target/xtask-schedule-test-fail");
+        let t = Instant::now();
+        let (timings, r) = lanes(&jobs, &logs, |name, out| match name {
+            "slow" => {
+                let mut c = Command::new("sleep");
+                c.arg("30");
+                out.run(c)
+            }
+            "bad" => {
+                std::thread::sleep(Duration::from_millis(200));
+                Err("planted".into())
+            }
+            _ => Ok(()),
+        });
+        let e = r.unwrap_err();
+        assert!(e.contains("`bad`") && e.contains("planted"), "{e}");
+        assert!(t.elapsed() < Duration::from_secs(10), "the running `sleep 30` was stopped");
+        assert!(timings.iter().all(|(n, _, _)| *n != "never"), "{timings:?}");
+        assert!(timings.iter().any(|(n, _, ok)| *n == "slow" && !ok), "{timings:?}");
+    }
+}
