@@ -18,7 +18,10 @@ struct Step {
     lane: &'static str,
     /// Steps of other lanes it needs (the browser tests need the page and `lab-native`).
     after: &'static [&'static str],
-    /// Compile-only: runs at a lower CPU priority beside the steps that measure in real time.
+    /// Background work: runs at a lower CPU priority (`nice -n 10`) beside the steps on the way to
+    /// the browser tests (`build`, `web-build`) and the ones that measure in real time (`test`, the
+    /// browser tests, which start once the native tests are done: the emulated rig's tests in both
+    /// run in real time).
     niced: bool,
 }
 
@@ -54,7 +57,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        niced: true,
+        niced: false,
     },
     Step {
         name: "test",
@@ -86,11 +89,11 @@ const STEPS: &[Step] = &[
         needs: &[Need::WasmTarget, Need::WasmBindgen, Need::Trunk],
         lane: WEB,
         after: &[],
-        niced: true,
+        niced: false,
     },
     Step {
         name: "clippy-wasm",
-        what: "clippy -D warnings for wasm32 (lab-core, lab-web, lab-web-view, lab-web-rig)",
+        what: "clippy -D warnings for wasm32 (lab-core, lab-web, lab-web-view, lab-web-rig, lab-wasm-bench)",
         needs: &[Need::WasmTarget],
         lane: WEB,
         after: &[],
@@ -98,7 +101,7 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "doc-wasm",
-        what: "cargo doc --no-deps -D warnings for wasm32: lab-core, lab-web, worker, view, rig-worker",
+        what: "cargo doc --no-deps -D warnings for wasm32: lab-core, lab-web, worker, view, rig-worker, wasm-bench",
         needs: &[Need::WasmTarget],
         lane: WEB,
         after: &[],
@@ -133,7 +136,7 @@ const STEPS: &[Step] = &[
         what: "browser end-to-end tests of the page (playwright-core + headless chromium)",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: "browser",
-        after: &["web-build", "build"],
+        after: &["web-build", "test"],
         niced: false,
     },
     Step {
@@ -141,7 +144,7 @@ const STEPS: &[Step] = &[
         what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: "browser-rig",
-        after: &["web-build", "build"],
+        after: &["web-build", "test"],
         niced: false,
     },
 ];
@@ -272,6 +275,8 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
                 "lab-web-view",
                 "-p",
                 "lab-web-rig",
+                "-p",
+                "lab-wasm-bench",
                 "--target",
                 "wasm32-unknown-unknown",
                 "--all-targets",
@@ -287,7 +292,9 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         "doc-wasm" => doc_wasm(tb, out),
         // Bare metal without std (thumbv6m, the RP2040) is the `firmware` step's proof: the bridge
         // firmware depends on lab-core with `default-features = false, features = ["libm"]`, the same
-        // feature set as here, and builds it for thumbv6m-none-eabi (issue 16, item 7).
+        // feature set as here, and builds it for thumbv6m-none-eabi (issue 16, item 7). lab-core
+        // itself is the dev build `wasm-test` made before (the same profile and features); its
+        // dependencies are built here without their `std` features.
         "no-std" => out.run(web(cargo(
             tb,
             &[
@@ -303,10 +310,7 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
                 "--locked",
             ],
         ))),
-        "firmware" => {
-            crate::firmware::build(tb, out)?;
-            crate::firmware::lint(tb, out)
-        }
+        "firmware" => crate::firmware::lint_and_build(tb, out).map(|_| ()),
         "build" => out.run(cargo(tb, &["test", "--workspace", "--no-run", "--locked"])),
         "test" => {
             if has_nextest(tb) {
@@ -438,6 +442,8 @@ fn doc_wasm(tb: &Toolbox, out: &Out) -> Result<(), String> {
             "lab-web-view",
             "-p",
             "lab-web-rig",
+            "-p",
+            "lab-wasm-bench",
             "--target",
             "wasm32-unknown-unknown",
             "--locked",

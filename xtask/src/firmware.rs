@@ -12,23 +12,39 @@ const FLASH_BYTES: u64 = 2048 * 1024;
 const RAM_BYTES: u64 = 264 * 1024;
 const RAM_START: u32 = 0x2000_0000;
 
-/// Check the firmware's formatting and lints (its own workspace, outside the lab's `fmt`/`clippy` steps).
-pub fn lint(tb: &Toolbox, out: &Out) -> Result<(), String> {
+/// The firmware's formatting, then its build with clippy's lints as errors — one compilation: cargo
+/// runs `clippy-driver` in place of rustc for the firmware crate (`RUSTC_WORKSPACE_WRAPPER`, the
+/// mechanism `cargo clippy` itself uses, here for a real build), so the dependencies are compiled once
+/// for the UF2 rather than once more in check mode for `cargo clippy` (issue 16, item 7). Writes the
+/// UF2 as [`build`] does.
+pub fn lint_and_build(tb: &Toolbox, out: &Out) -> Result<PathBuf, String> {
     let dir = tools::workspace_root().join("firmware/qube-bridge");
-    for args in [&["fmt", "--check"][..], &["clippy", "--release", "--locked", "--", "-D", "warnings"][..]] {
-        let mut c = tb.command("cargo");
-        c.args(args).current_dir(&dir);
-        out.run(c)?;
-    }
-    Ok(())
+    let mut fmt = tb.command("cargo");
+    fmt.args(["fmt", "--check"]).current_dir(&dir);
+    out.run(fmt)?;
+    out.line("    clippy -D warnings through RUSTC_WORKSPACE_WRAPPER=clippy-driver in the release build:");
+    build_with(tb, out, with_clippy)
+}
+
+/// Make `cargo` compile its workspace members through `clippy-driver` with `-D warnings` (how
+/// `cargo clippy -- -D warnings` passes its arguments to the driver), in a real build.
+pub fn with_clippy(cargo: &mut std::process::Command) {
+    cargo
+        .env("RUSTC_WORKSPACE_WRAPPER", "clippy-driver")
+        .env("CLIPPY_ARGS", "-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__");
 }
 
 /// Build the firmware and write its UF2; returns the UF2's path.
 pub fn build(tb: &Toolbox, out: &Out) -> Result<PathBuf, String> {
+    build_with(tb, out, |_| {})
+}
+
+fn build_with(tb: &Toolbox, out: &Out, setup: impl FnOnce(&mut std::process::Command)) -> Result<PathBuf, String> {
     let dir = tools::workspace_root().join("firmware/qube-bridge");
     // The firmware's own `.cargo/config.toml` (target, linker scripts) applies from its directory.
     let mut c = tb.command("cargo");
     c.args(["build", "--release", "--locked"]).current_dir(&dir);
+    setup(&mut c);
     out.run(c)?;
     let elf_path = dir.join("target/thumbv6m-none-eabi/release/qube-bridge");
     let elf = std::fs::read(&elf_path).map_err(|e| format!("{}: {e}", elf_path.display()))?;
@@ -51,4 +67,42 @@ pub fn build(tb: &Toolbox, out: &Out) -> Result<PathBuf, String> {
         image.len() / 512
     ));
     Ok(uf2_path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The wrapper lints for real: a one-function crate with a clippy warning fails to build, and
+    /// builds once the warning is fixed.
+    #[test]
+    fn the_clippy_wrapper_fails_a_build_with_a_planted_lint() {
+        let probe = tools::workspace_root().join("target/xtask-lint-probe");
+        std::fs::create_dir_all(probe.join("src")).unwrap();
+        std::fs::write(
+            probe.join("Cargo.toml"),
+            "[package]\nname = \"lint-probe\"\nversion = \"0.0.0\"\nedition = \"2021\"\npublish = false\n\n[workspace]\n",
+        )
+        .unwrap();
+        let build = |body: &str| {
+            std::fs::write(
+                probe.join("src/lib.rs"),
+                format!("//! Probe.\n\n/// Probe.\npub fn probe(v: &[u8]) -> bool {{\n    {body}\n}}\n"),
+            )
+            .unwrap();
+            let mut c = std::process::Command::new(env!("CARGO"));
+            c.args(["build", "--offline", "--quiet"]).current_dir(&probe).env("CARGO_TARGET_DIR", probe.join("target"));
+            with_clippy(&mut c);
+            c.output().unwrap()
+        };
+        let bad = build("v.len() == 0");
+        assert!(!bad.status.success(), "the planted lint passed");
+        assert!(
+            String::from_utf8_lossy(&bad.stderr).contains("length comparison to zero"),
+            "{}",
+            String::from_utf8_lossy(&bad.stderr)
+        );
+        let good = build("v.is_empty()");
+        assert!(good.status.success(), "{}", String::from_utf8_lossy(&good.stderr));
+    }
 }

@@ -8,8 +8,9 @@
 //! `target/xtask-test/<step>.log`, which is printed whole when the step ends, so the logs of steps
 //! running at the same time never interleave.
 //!
-//! Compile-only steps run at a lower CPU priority (`nice -n 10`) so the steps that measure something
-//! in real time (the native tests' emulated rig, the browser) get the cores when they need them.
+//! Background steps (lints, docs, the wasm tests, the firmware) run at a lower CPU priority
+//! (`nice -n 10`), so the builds the browser tests wait for and the steps that measure something in
+//! real time (the native tests' emulated rig, the browser) get the cores when they need them.
 
 use std::fs::File;
 use std::io::Write;

@@ -202,13 +202,17 @@ lab_testkit::lab_test! {
 
 /// DeLaN on the Cartpole (the lab's first Cartpole learning test): 60 s of exploration on the ideal
 /// plant, prepared and trained as `table1` does (derivatives at 100 rad/s, the motor force through the
-/// same low-pass, 30 000 steps). The learned pendulum energies must be coherent — the model's `E_p` on
-/// the true `E*` orbit within a percent or so of its `E*`, which is what the Cartpole's narrow capture
-/// region needs — and the unchanged controller must swing up and balance with the model.
+/// same low-pass, the paper's configuration), judged by the quality gate on the held-out data every
+/// 500 steps and stopped once it accepts (at the latest after the paper's 30 000 steps). The learned
+/// pendulum energies must then be coherent against the *true* model — its `E_p` on the true `E*` orbit
+/// within half a percent of its `E*` on average, which is what the Cartpole's narrow capture region
+/// needs, and what the gate estimated from data alone — and the unchanged controller must swing up
+/// and balance with the model.
 #[cfg(not(target_arch = "wasm32"))]
 mod native {
     use super::*;
     use lab_core::collect::{collect, ExplorationConfig};
+    use lab_core::delan::gate::{self, GateThresholds};
     use lab_core::delan::grad::{shard_gradient, ShardInput, ShardOutput};
     use lab_core::delan::train::{Executor, Trainer};
     use lab_core::delan::Real;
@@ -230,9 +234,10 @@ mod native {
         }
     }
 
-    // Measured (seed 1): orbit error +0.09 % mean, within [−0.50, +0.99] %; 5/5 trials. With 10 000
-    // steps (`lab-native table1 --steps 10000`) the Cartpole models come out at ≈ +3.7 % [−1.3, +7.4] %
-    // and most trials miss the capture region (docs/reproduction.md).
+    // The paper's 30 000 steps (the comment's measurement, seed 1): orbit error +0.09 % mean, within
+    // [−0.50, +0.99] %; 5/5 trials. Stopped at the gate's acceptance it is cheaper by an order of
+    // magnitude and must hold the same thresholds (issue 16, item 7: the heavy checks on the least
+    // work that still fails on a regression).
     #[test]
     fn delan_learns_the_cartpole_with_coherent_energies_and_swings_it_up() {
         let system = System::Cartpole;
@@ -244,8 +249,17 @@ mod native {
         let tc = Table1Run::train_config(&config, &plant);
         assert_eq!(tc.steps, 30_000);
         let mut trainer = Trainer::<f32, 2>::new(&tc, &data, None).unwrap();
-        let p = trainer.run(tc.steps, &mut Scoped);
-        assert!(p.loss.total.is_finite() && p.skipped == 0, "{p:?}");
+        let held_out = lab_core::eval::learning::held_out(&trainer, &data);
+        let report = loop {
+            let p = trainer.run(500, &mut Scoped);
+            assert!(p.loss.total.is_finite() && p.skipped == 0, "{p:?}");
+            let report = gate::assess(&trainer.model(), &held_out, &GateThresholds::default());
+            if report.is_ready() || trainer.steps_done() >= tc.steps {
+                break report;
+            }
+        };
+        eprintln!("cartpole DeLaN after {} steps: {}", trainer.steps_done(), report.message);
+        assert!(report.is_ready(), "{}", report.message);
         let model = trainer.model();
         let soft = plant.model.active_limits().soft;
         let d = energy_diagnostic(&model, &plant.model, &[-0.4 * soft, 0.0, 0.4 * soft]);

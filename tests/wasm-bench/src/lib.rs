@@ -1,5 +1,7 @@
 //! wasm entry point for the simulator-throughput benchmark: the same workload `lab-native bench-sim`
-//! times natively.
+//! times natively. Built for wasm32 only (`cargo xtask bench` builds it with wasm-pack); natively the
+//! crate is empty, so the native test build compiles no wasm-bindgen.
+#![cfg(target_arch = "wasm32")]
 use lab_core::sim::{bench, PlantMode};
 use lab_core::systems::System;
 use wasm_bindgen::prelude::*;
