@@ -1,5 +1,6 @@
 // Browser end-to-end tests of DeLaN Lab. Usage: node tests/e2e/run.mjs [--dist DIR] [--out DIR] [--only NAME]
-//   [--group page|rig|all]: the page's own tests, the Rig tab's against the emulated rig (real time), or both (default).
+//   [--group page|layout|rig|all]: the page's own tests, its layout and camera sweeps (layout.mjs), the Rig
+//   tab's against the emulated rig (real time), or all of them (default).
 // Serves the Trunk build (dist/) itself and drives Debian's chromium through playwright-core.
 import fs from 'node:fs';
 import os from 'node:os';
@@ -17,8 +18,8 @@ const dist = path.resolve(opt('--dist', path.join(here, '..', '..', 'dist')));
 const outDir = path.resolve(opt('--out', path.join(here, '..', '..', 'target', 'e2e')));
 const only = opt('--only', undefined);
 const group = opt('--group', 'all');
-if (!['page', 'rig', 'all'].includes(group)) {
-  console.error(`--group ${group}: expected page, rig or all`);
+if (!['page', 'layout', 'rig', 'all'].includes(group)) {
+  console.error(`--group ${group}: expected page, layout, rig or all`);
   process.exit(2);
 }
 // lab-native for the round trips between the page and the command line (cargo builds it in the test step).
@@ -33,6 +34,10 @@ if (!fs.existsSync(path.join(dist, 'index.html'))) {
 const server = await serveStatic(dist);
 const { browser, cleanup } = await launchChromium();
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
+// The page at a fixed quarter render scale, for the tests that do not look at the 3D view: software
+// WebGL at full scale cost a core of this 2-core machine per open page (BENCHMARKS.md, "The test
+// suite on a fresh clone"); the tests of the picture itself open it at the page's own scale.
+const lite = (hash = '') => `${server.url}?render-scale=0.25${hash}`;
 
 // Wait until the pendulum has been balanced (|α| < 0.2 rad, balance mode) for `seconds` of simulated time.
 async function waitBalanced(page, seconds, timeout) {
@@ -84,7 +89,7 @@ const pageTests = () => [
     // Same start state, two gains: with k_E = 0 nothing is pumped; at the default gain the pendulum
     // energy approaches E* within a few simulated seconds.
     const run = async (setGain) => {
-      const { page, problems } = await openLab(browser, server.url);
+      const { page, problems } = await openLab(browser, lite());
       await setGain(page);
       await page.click('#reset');
       await page.waitForFunction(() => Number(document.body.dataset.t) < 0.5);
@@ -115,7 +120,7 @@ const pageTests = () => [
     assert(on.maxE > 0.9 * on.target, `with k_E = ${on.ke} the energy only reached ${on.maxE}`);
   }],
   ['record → train in the worker → swap to DeLaN → the learned model swings the pendulum up', async () => {
-    const { page, problems } = await openLab(browser, server.url);
+    const { page, problems } = await openLab(browser, lite());
     await page.click('#tab-learn');
     await page.fill('#inp-record-s', '30');
     await page.click('#btn-record');
@@ -156,7 +161,7 @@ const pageTests = () => [
     await page.close();
   }],
   ['one click on the Cartpole with the page defaults: Learn records, trains until the gate accepts, installs, balances', async () => {
-    const { page, problems } = await openLab(browser, `${server.url}#system=cartpole`);
+    const { page, problems } = await openLab(browser, lite(`#system=cartpole`));
     await page.click('#tab-learn');
     const t0 = Date.now();
     await page.click('#btn-learn');
@@ -175,7 +180,7 @@ const pageTests = () => [
     await page.close();
   }],
   ['a model the quality gate rejects is not installed, and the page says why', async () => {
-    const { page, problems } = await openLab(browser, server.url);
+    const { page, problems } = await openLab(browser, lite());
     await page.click('#tab-learn');
     await page.fill('#inp-record-s', '20');
     await page.click('#btn-record');
@@ -194,7 +199,7 @@ const pageTests = () => [
     await page.close();
   }],
   ['the setup lives in the URL fragment, and a hostile fragment falls back to defaults with a message', async () => {
-    const { page, problems } = await openLab(browser, `${server.url}#system=cartpole&gains.swing_up.energy_gain=120&seed=5`);
+    const { page, problems } = await openLab(browser, lite(`#system=cartpole&gains.swing_up.energy_gain=120&seed=5`));
     let s = await state(page);
     assert(s.system === 'cartpole' && Number(s.ke) === 120, `from the link: ${s.system}, k_E ${s.ke}`);
     assert((await page.inputValue('#inp-seed')) === '5', 'seed from the link');
@@ -212,7 +217,7 @@ const pageTests = () => [
     s = await state(again.page);
     assert(s.system === 'cartpole' && Number(s.ke) === ke, `round trip through the shared link: ${s.system}, ${s.ke}`);
     await again.page.close();
-    const bad = await openLab(browser, `${server.url}#system=furuta&gains.swing_up.energy_gain=abc&x=<script>`);
+    const bad = await openLab(browser, lite(`#system=furuta&gains.swing_up.energy_gain=abc&x=<script>`));
     s = await state(bad.page);
     assert(s.linkError && /energy_gain/.test(s.linkError), `message names the setting: ${s.linkError}`);
     assert(s.system === 'furuta' && Number(s.ke) === 1000, `defaults in use: ${s.system} ${s.ke}`);
@@ -224,7 +229,7 @@ const pageTests = () => [
     assert(fs.existsSync(labNative), `lab-native not built at ${labNative}`);
     const csv = path.join(tmp, 'rig.csv');
     execFileSync(labNative, ['collect', '--system', 'furuta', '--duration', '20', '--seed', '4', '--out', csv], { stdio: 'pipe' });
-    const { page, problems } = await openLab(browser, server.url);
+    const { page, problems } = await openLab(browser, lite());
     await page.click('#tab-files');
     // A broken file first: the error names the line and the column.
     const broken = path.join(tmp, 'broken.csv');
@@ -245,7 +250,7 @@ const pageTests = () => [
     const model = path.join(tmp, 'from-the-page.json');
     await download.saveAs(model);
     // The exported file imports back into a fresh page.
-    const fresh = await openLab(browser, server.url);
+    const fresh = await openLab(browser, lite());
     await fresh.page.click('#tab-files');
     await fresh.page.setInputFiles('#file-model', model);
     await fresh.page.waitForFunction(() => /imported a DeLaN model/.test(document.getElementById('txt-files').textContent));
@@ -260,7 +265,7 @@ const pageTests = () => [
     await page.close();
   }],
   ['record → fit SysID in the worker → Table I trials in the page; the view exports as PNG', async () => {
-    const { page, problems } = await openLab(browser, server.url);
+    const { page, problems } = await openLab(browser, lite());
     await page.click('#tab-learn');
     await page.fill('#inp-record-s', '30');
     await page.click('#btn-record');
@@ -286,7 +291,7 @@ const pageTests = () => [
     await page.close();
   }],
   ['the ? overlay opens from the keyboard and Escape closes it', async () => {
-    const { page } = await openLab(browser, server.url);
+    const { page } = await openLab(browser, lite());
     await page.click('#slot-view', { position: { x: 5, y: 5 } });
     await page.keyboard.press('?');
     await page.waitForFunction(() => document.body.dataset.help === 'open');
@@ -315,7 +320,7 @@ const pageTests = () => [
     await page.close();
   }],
   ['the rig plant: one toggle per effect, all on; one off rebuilds the plant, travels in the link and survives a system switch; the swing-up still runs', async () => {
-    const { page, problems } = await openLab(browser, server.url);
+    const { page, problems } = await openLab(browser, lite());
     await page.click('#tab-plant');
     assert(!(await page.isVisible('#rig-effects')), 'no rig toggles on the ideal plant');
     await page.check('input[name=plant-mode][value=rig]');
@@ -422,11 +427,12 @@ const pageTests = () => [
       await v.page.close();
     }
   }],
-  ...layoutTests({ browser, server, outDir, dist }),
 ];
+const want = (g) => group === 'all' || group === g;
 const tests = [
-  ...(group === 'rig' ? [] : pageTests()),
-  ...(group === 'page' ? [] : rigTests({ browser, server, outDir, labNative, tmp })),
+  ...(want('page') ? pageTests() : []),
+  ...(want('layout') ? layoutTests({ browser, server, outDir, dist }) : []),
+  ...(want('rig') ? rigTests({ browser, server, outDir, labNative, tmp }) : []),
 ];
 
 let failed = 1;

@@ -14,7 +14,8 @@ struct Step {
     what: &'static str,
     needs: &'static [Need],
     /// The build it shares ([`schedule`]): `native` (`target/`), `web` ([`WEB_TARGET_DIR`]),
-    /// `firmware` (its own workspace), `browser` / `browser-rig` (a Chromium each).
+    /// `wasm-test` ([`WASM_TEST_TARGET_DIR`]), `firmware` (its own workspace), `browser`,
+    /// `browser-layout`, `browser-rig` (a Chromium each).
     lane: &'static str,
     /// Steps of other lanes it needs (the browser tests need the page and `lab-native`).
     after: &'static [&'static str],
@@ -29,8 +30,13 @@ struct Step {
 /// the same time as the native lane's, and cargo locks a target directory for one build at a time.
 pub const WEB_TARGET_DIR: &str = "target/web-lane";
 
+/// The wasm tests' lane's target directory: its test-profile wasm32 builds share nothing with the
+/// web lane's check and release builds but the proc macros, so it runs beside that lane.
+pub const WASM_TEST_TARGET_DIR: &str = "target/wasm-test-lane";
+
 const NATIVE: &str = "native";
 const WEB: &str = "web";
+const WASM_TEST: &str = "wasm-test";
 
 const STEPS: &[Step] = &[
     Step { name: "fmt", what: "cargo fmt --check", needs: &[], lane: NATIVE, after: &[], niced: false },
@@ -111,7 +117,7 @@ const STEPS: &[Step] = &[
         name: "wasm-test",
         what: "wasm-pack test --node core and web/view (the page's view geometry, without wgpu)",
         needs: &[Need::WasmTarget, Need::WasmBindgen, Need::WasmPack],
-        lane: WEB,
+        lane: WASM_TEST,
         after: &[],
         niced: true,
     },
@@ -119,7 +125,7 @@ const STEPS: &[Step] = &[
         name: "no-std",
         what: "lab-core builds without std for wasm32 (for bare metal, thumbv6m, the `firmware` step builds it)",
         needs: &[Need::WasmTarget],
-        lane: WEB,
+        lane: WASM_TEST,
         after: &[],
         niced: true,
     },
@@ -136,6 +142,14 @@ const STEPS: &[Step] = &[
         what: "browser end-to-end tests of the page (playwright-core + headless chromium)",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: "browser",
+        after: &["web-build", "test"],
+        niced: false,
+    },
+    Step {
+        name: "e2e-layout",
+        what: "browser end-to-end tests of the page's layout and camera at four viewports (the 3D view at full scale)",
+        needs: &[Need::Node, Need::Chromium, Need::Playwright],
+        lane: "browser-layout",
         after: &["web-build", "test"],
         niced: false,
     },
@@ -249,6 +263,12 @@ fn web(mut c: Command) -> Command {
     c
 }
 
+/// A command of the wasm-test lane: cargo's target directory is [`WASM_TEST_TARGET_DIR`].
+fn wasm_test(mut c: Command) -> Command {
+    c.env("CARGO_TARGET_DIR", tools::workspace_root().join(WASM_TEST_TARGET_DIR)).current_dir(tools::workspace_root());
+    c
+}
+
 /// Whether `cargo nextest` runs here (the machines' image has it; a bare rustup install does not).
 fn has_nextest(tb: &Toolbox) -> bool {
     tb.command("cargo")
@@ -295,7 +315,7 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         // feature set as here, and builds it for thumbv6m-none-eabi (issue 16, item 7). lab-core
         // itself is the dev build `wasm-test` made before (the same profile and features); its
         // dependencies are built here without their `std` features.
-        "no-std" => out.run(web(cargo(
+        "no-std" => out.run(wasm_test(cargo(
             tb,
             &[
                 "build",
@@ -327,7 +347,7 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
             for krate in ["core", "web/view"] {
                 let mut c = tb.command("wasm-pack");
                 c.args(["test", "--node", krate]);
-                out.run(web(c))?;
+                out.run(wasm_test(c))?;
             }
             Ok(())
         }
@@ -336,9 +356,13 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
             c.args(["build", "--release", "--locked"]);
             out.run(web(c))
         }
-        "e2e" | "e2e-rig" => {
+        "e2e" | "e2e-layout" | "e2e-rig" => {
             let root = tools::workspace_root();
-            let (group, dir) = if name == "e2e" { ("page", "target/e2e") } else { ("rig", "target/e2e-rig") };
+            let (group, dir) = match name {
+                "e2e" => ("page", "target/e2e"),
+                "e2e-layout" => ("layout", "target/e2e-layout"),
+                _ => ("rig", "target/e2e-rig"),
+            };
             let mut c = tb.command("node");
             c.arg(root.join("tests/e2e/run.mjs"))
                 .arg("--dist")
