@@ -1,6 +1,6 @@
 // Browser end-to-end tests of DeLaN Lab. Usage: node tests/e2e/run.mjs [--dist DIR] [--out DIR] [--only NAME]
-//   [--group page|layout|rig|all]: the page's own tests, its layout and camera sweeps (layout.mjs), the Rig
-//   tab's against the emulated rig (real time), or all of them (default).
+//   [--group page|layout|rig|all, or a comma-separated list]: the page's own tests, its layout and camera
+//   sweeps (layout.mjs), the Rig tab's against the emulated rig (real time), or all of them (default).
 // Serves the Trunk build (dist/) itself and drives Debian's chromium through playwright-core.
 import fs from 'node:fs';
 import os from 'node:os';
@@ -17,9 +17,9 @@ const opt = (name, dflt) => { const i = argv.indexOf(name); return i >= 0 ? argv
 const dist = path.resolve(opt('--dist', path.join(here, '..', '..', 'dist')));
 const outDir = path.resolve(opt('--out', path.join(here, '..', '..', 'target', 'e2e')));
 const only = opt('--only', undefined);
-const group = opt('--group', 'all');
-if (!['page', 'layout', 'rig', 'all'].includes(group)) {
-  console.error(`--group ${group}: expected page, layout, rig or all`);
+const groups = opt('--group', 'all').split(',');
+if (!groups.every((g) => ['page', 'layout', 'rig', 'all'].includes(g))) {
+  console.error(`--group ${groups.join(',')}: expected page, layout, rig or all (or a comma-separated list)`);
   process.exit(2);
 }
 // lab-native for the round trips between the page and the command line (cargo builds it in the test step).
@@ -428,7 +428,7 @@ const pageTests = () => [
     }
   }],
 ];
-const want = (g) => group === 'all' || group === g;
+const want = (g) => groups.includes('all') || groups.includes(g);
 const tests = [
   ...(want('page') ? pageTests() : []),
   ...(want('layout') ? layoutTests({ browser, server, outDir, dist }) : []),

@@ -15,11 +15,11 @@ struct Step {
     needs: &'static [Need],
     /// The build it shares ([`schedule`]): `native` (`target/`), `web` ([`WEB_TARGET_DIR`]),
     /// `wasm-test` ([`WASM_TEST_TARGET_DIR`]), `firmware` (its own workspace), `browser`,
-    /// `browser-layout`, `browser-rig` (a Chromium each).
+    /// `browser-rig` (a Chromium each).
     lane: &'static str,
     /// Steps of other lanes it needs (the browser tests need the page and `lab-native`).
     after: &'static [&'static str],
-    /// Background work: runs at a lower CPU priority (`nice -n 10`) beside the steps on the way to
+    /// Background work: runs at the lowest CPU priority (`nice -n 19`) beside the steps on the way to
     /// the browser tests (`build`, `web-build`) and the ones that measure in real time (`test`, the
     /// browser tests, which start once the native tests are done: the emulated rig's tests in both
     /// run in real time).
@@ -139,17 +139,9 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "e2e",
-        what: "browser end-to-end tests of the page (playwright-core + headless chromium)",
+        what: "browser end-to-end tests of the page, its layout and camera (playwright-core + headless chromium)",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: "browser",
-        after: &["web-build", "test"],
-        niced: false,
-    },
-    Step {
-        name: "e2e-layout",
-        what: "browser end-to-end tests of the page's layout and camera at four viewports (the 3D view at full scale)",
-        needs: &[Need::Node, Need::Chromium, Need::Playwright],
-        lane: "browser-layout",
         after: &["web-build", "test"],
         niced: false,
     },
@@ -356,13 +348,11 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
             c.args(["build", "--release", "--locked"]);
             out.run(web(c))
         }
-        "e2e" | "e2e-layout" | "e2e-rig" => {
+        "e2e" | "e2e-rig" => {
             let root = tools::workspace_root();
-            let (group, dir) = match name {
-                "e2e" => ("page", "target/e2e"),
-                "e2e-layout" => ("layout", "target/e2e-layout"),
-                _ => ("rig", "target/e2e-rig"),
-            };
+            // Two browsers at a time at most: a third (the layout sweeps apart) overloaded this
+            // 2-core machine until the emulated rig's calibration saw no motion (BENCHMARKS.md).
+            let (group, dir) = if name == "e2e" { ("page,layout", "target/e2e") } else { ("rig", "target/e2e-rig") };
             let mut c = tb.command("node");
             c.arg(root.join("tests/e2e/run.mjs"))
                 .arg("--dist")

@@ -8,8 +8,8 @@
 //! `target/xtask-test/<step>.log`, which is printed whole when the step ends, so the logs of steps
 //! running at the same time never interleave.
 //!
-//! Background steps (lints, docs, the wasm tests, the firmware) run at a lower CPU priority
-//! (`nice -n 10`), so the builds the browser tests wait for and the steps that measure something in
+//! Background steps (lints, docs, the wasm tests, the firmware) run at the lowest CPU priority
+//! (`nice -n 19`): they fill the time the other steps leave idle, so the builds the browser tests wait for and the steps that measure something in
 //! real time (the native tests' emulated rig, the browser) get the cores when they need them.
 
 use std::fs::File;
@@ -143,10 +143,10 @@ impl Out {
     }
 }
 
-/// `nice -n 10 <cmd>`, with `cmd`'s arguments, environment changes and directory.
+/// `nice -n 19 <cmd>`, with `cmd`'s arguments, environment changes and directory.
 fn niced(cmd: &Command) -> Command {
     let mut c = Command::new("nice");
-    c.args(["-n", "10"]).arg(cmd.get_program()).args(cmd.get_args());
+    c.args(["-n", "19"]).arg(cmd.get_program()).args(cmd.get_args());
     for (k, v) in cmd.get_envs() {
         match v {
             Some(v) => c.env(k, v),
