@@ -130,6 +130,9 @@ export function startRelay() {
  * scheduler makes it wait. Where permitted (root), give the threads on that path SCHED_FIFO: this
  * process (the relay), the browser's network service, and in the renderers the dedicated workers and
  * the IO threads that hand them the WebSocket's messages. The emulator runs with `--realtime` itself.
+ * Only this process's own browser: the suite runs another Chromium beside this one (the page's tests),
+ * whose training workers, put on SCHED_FIFO at the rig's priority, would keep the rig path off the
+ * cores they spin on (seen: every Command late at the emulated bridge from the first State).
  * Returns what it did, for the log; nothing is changed where `chrt` is refused.
  */
 export async function boostRigPath({ priority = 40, workersOnly = false } = {}) {
@@ -141,8 +144,20 @@ export async function boostRigPath({ priority = 40, workersOnly = false } = {}) 
   }));
   const tasks = (pid) => { try { return fs.readdirSync(`/proc/${pid}/task`); } catch { return []; } };
   const comm = (pid, tid) => { try { return fs.readFileSync(`/proc/${pid}/task/${tid}/comm`, 'utf8').trim(); } catch { return ''; } };
+  // Whether `pid` descends from this process (the browser playwright-core launched for these tests).
+  const ppid = (pid) => {
+    try {
+      const stat = fs.readFileSync(`/proc/${pid}/stat`, 'utf8');
+      return Number(stat.slice(stat.lastIndexOf(')') + 2).split(' ')[1]);
+    } catch { return 0; }
+  };
+  const ours = (pid) => {
+    for (let p = Number(pid), hops = 0; p > 1 && hops < 64; p = ppid(p), hops++) if (p === process.pid) return true;
+    return false;
+  };
   if (!workersOnly) for (const tid of tasks(process.pid)) chrt(tid, `relay:${comm(process.pid, tid)}`);
   for (const pid of fs.readdirSync('/proc').filter((p) => /^\d+$/.test(p))) {
+    if (!ours(pid)) continue;
     let cmd = '';
     try { cmd = fs.readFileSync(`/proc/${pid}/cmdline`, 'utf8'); } catch { continue; }
     if (!/chrom/.test(cmd)) continue;
