@@ -226,6 +226,9 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
         await drive(page, { limit: 5, calibrate: false });
         // A fault 1.5 s in may have stopped the run before this poll saw it running.
         await waitRig(page, () => document.body.dataset.realRigPhase === 'running' || document.body.dataset.realRigStop, 10_000);
+        // The page's own stops act once the rig has run for a while (States counted, not wall time:
+        // on a loaded machine the first second may bring fewer).
+        if (act) await waitRig(page, () => Number(document.body.dataset.realRigStates) > 600 || document.body.dataset.realRigStop, 15_000);
         if (act) await act();
         await waitStopped(page, 15_000);
         const s = await state(page);

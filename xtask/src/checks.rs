@@ -14,8 +14,8 @@ struct Step {
     what: &'static str,
     needs: &'static [Need],
     /// The build it shares ([`schedule`]): `native` (`target/`), `web` ([`WEB_TARGET_DIR`]),
-    /// `wasm-test` ([`WASM_TEST_TARGET_DIR`]), `firmware` (its own workspace), `browser`,
-    /// `browser-rig` (a Chromium each).
+    /// `wasm-test` ([`WASM_TEST_TARGET_DIR`]), `firmware` (its own workspace), `browser` (one
+    /// Chromium at a time).
     lane: &'static str,
     /// Steps of other lanes it needs (the browser tests need the page and `lab-native`).
     after: &'static [&'static str],
@@ -138,18 +138,18 @@ const STEPS: &[Step] = &[
         niced: true,
     },
     Step {
-        name: "e2e",
-        what: "browser end-to-end tests of the page, its layout and camera (playwright-core + headless chromium)",
+        name: "e2e-rig",
+        what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: "browser",
         after: &["web-build", "test"],
         niced: false,
     },
     Step {
-        name: "e2e-rig",
-        what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
+        name: "e2e",
+        what: "browser end-to-end tests of the page, its layout and camera (playwright-core + headless chromium)",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
-        lane: "browser-rig",
+        lane: "browser",
         after: &["web-build", "test"],
         niced: false,
     },
@@ -350,8 +350,9 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         }
         "e2e" | "e2e-rig" => {
             let root = tools::workspace_root();
-            // Two browsers at a time at most: a third (the layout sweeps apart) overloaded this
-            // 2-core machine until the emulated rig's calibration saw no motion (BENCHMARKS.md).
+            // One browser at a time, the rig's first: beside the page's tests (their training and
+            // rendering) the rig's real-time path missed its deadlines on this 2-core machine
+            // (BENCHMARKS.md, "The test suite on a fresh clone").
             let (group, dir) = if name == "e2e" { ("page,layout", "target/e2e") } else { ("rig", "target/e2e-rig") };
             let mut c = tb.command("node");
             c.arg(root.join("tests/e2e/run.mjs"))
