@@ -327,8 +327,15 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         "test" => {
             if has_nextest(tb) {
                 // Every test of every binary in one queue over both cores (`cargo test` runs the
-                // binaries one after another, so one long test held a core idle); doc tests apart.
-                out.run(cargo(tb, &["nextest", "run", "--workspace", "--locked", "--no-fail-fast"]))?;
+                // binaries one after another, so one long test held a core idle); then lab-native's
+                // real-time rig tests alone, one at a time (`.config/nextest.toml`), as `cargo test`
+                // ran them: beside the learning tests they missed their 20 ms deadlines; doc tests apart.
+                let rig = "binary_id(lab-native::rig)";
+                out.run(cargo(
+                    tb,
+                    &["nextest", "run", "--workspace", "--locked", "--no-fail-fast", "-E", &format!("not {rig}")],
+                ))?;
+                out.run(cargo(tb, &["nextest", "run", "--workspace", "--locked", "--no-fail-fast", "-E", rig]))?;
                 out.run(cargo(tb, &["test", "--workspace", "--doc", "--locked"]))
             } else {
                 out.line("    (no cargo-nextest here: cargo test, one test binary after another)");
