@@ -209,22 +209,24 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
           await sleep(1500);
           await page.evaluate(() => { Object.defineProperty(document, 'hidden', { value: true, configurable: true }); document.dispatchEvent(new Event('visibilitychange')); });
         }, /hidden/, ['stopped']],
-        ['drop', ['--faults', 'drop=100%@1.5'], null, /State frame|no State|silent|timeout/i, ['timeout']],
-        ['corrupt', ['--faults', 'corrupt=100%@1.5'], null, /bad|undecodable|segments|CRC/i, ['bad-frames']],
-        ['late', ['--faults', 'late=100%:15@1.5'], null, /./, ['timeout', 'device-fault']],
-        ['drop-cmd', ['--faults', 'drop-cmd=100%@1.5'], null, /watchdog/i, ['device-fault']],
-        ['disconnect', ['--faults', 'disconnect@1.5'], null, /went away|disconnect/i, ['disconnected']],
-        ['silence', ['--faults', 'silence@1.5'], null, /State frame|silent|timeout/i, ['timeout']],
-        ['stall', ['--faults', 'stall@1.5'], null, /stall/i, ['device-fault']],
-        ['ampfault', ['--faults', 'ampfault@1.5'], null, /amp-fault/i, ['device-fault']],
-        ['deaf', ['--faults', 'deaf@1.5'], null, /watchdog/i, ['device-fault']],
+        ['drop', ['--faults', 'drop=100%@2.5'], null, /State frame|no State|silent|timeout/i, ['timeout']],
+        ['corrupt', ['--faults', 'corrupt=100%@2.5'], null, /bad|undecodable|segments|CRC/i, ['bad-frames']],
+        ['late', ['--faults', 'late=100%:15@2.5'], null, /./, ['timeout', 'device-fault']],
+        ['drop-cmd', ['--faults', 'drop-cmd=100%@2.5'], null, /watchdog/i, ['device-fault']],
+        ['disconnect', ['--faults', 'disconnect@2.5'], null, /went away|disconnect/i, ['disconnected']],
+        ['silence', ['--faults', 'silence@2.5'], null, /State frame|silent|timeout/i, ['timeout']],
+        ['stall', ['--faults', 'stall@2.5'], null, /stall/i, ['device-fault']],
+        ['ampfault', ['--faults', 'ampfault@2.5'], null, /amp-fault/i, ['device-fault']],
+        ['deaf', ['--faults', 'deaf@2.5'], null, /watchdog/i, ['device-fault']],
       ];
       const lines = [];
       for (const [name, args, act, want, codes] of cases) {
         const t0 = Date.now();
         const run = await emulate(name.replace(/ /g, '-'), ['--plant', 'ideal', ...args]);
         await drive(page, { limit: 5, calibrate: false });
-        // A fault 1.5 s in may have stopped the run before this poll saw it running.
+        // A fault 2.5 s into the emulator's run (its clock starts before the page has connected: at
+        // 1.5 s a loaded machine had streamed fewer than the 500 States asked for below) may have
+        // stopped the run before this poll saw it running.
         await waitRig(page, () => document.body.dataset.realRigPhase === 'running' || document.body.dataset.realRigStop, 10_000);
         // The page's own stops act once the rig has run for a while (States counted, not wall time:
         // on a loaded machine the first second may bring fewer).

@@ -142,7 +142,7 @@ const STEPS: &[Step] = &[
         what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: "browser",
-        after: &["web-build", "test"],
+        after: &["web-build", "test", "clippy", "doc", "clippy-wasm", "doc-wasm", "wasm-test", "no-std", "firmware"],
         niced: false,
     },
     Step {
@@ -357,9 +357,9 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         }
         "e2e" | "e2e-rig" => {
             let root = tools::workspace_root();
-            // One browser at a time, the rig's first: beside the page's tests (their training and
-            // rendering) the rig's real-time path missed its deadlines on this 2-core machine
-            // (BENCHMARKS.md, "The test suite on a fresh clone").
+            // On a quiet machine, one browser at a time, the rig's first: beside the page's tests or
+            // the background builds the rig's real-time path missed its deadlines on this 2-core
+            // machine (BENCHMARKS.md, "The test suite on a fresh clone").
             let (group, dir) = if name == "e2e" { ("page,layout", "target/e2e") } else { ("rig", "target/e2e-rig") };
             let mut c = tb.command("node");
             c.arg(root.join("tests/e2e/run.mjs"))
