@@ -104,8 +104,13 @@ impl Out {
         let shown = shown(&cmd);
         let dir = cmd.get_current_dir().map(|d| format!(" (in {})", d.display())).unwrap_or_default();
         self.line(format!("    $ {shown}{dir}"));
-        let status = self.spawn(cmd)?.wait().map_err(|e| format!("cannot wait for {shown}: {e}"));
-        let status = self.finish(status)?;
+        let mut child = self.spawn(cmd)?;
+        let status = child.wait().map_err(|e| format!("cannot wait for {shown}: {e}"));
+        // The child has exited: forget it (its pid may be reused).
+        if let Ok(mut running) = self.control.running.lock() {
+            running.retain(|pid| *pid != child.id());
+        }
+        let status = status?;
         if status.success() {
             Ok(())
         } else if self.control.is_cancelled() {
@@ -132,14 +137,6 @@ impl Out {
             r.push(child.id());
         }
         Ok(child)
-    }
-
-    fn finish<T>(&self, r: Result<T, String>) -> Result<T, String> {
-        // The child has exited: forget it (its pid may be reused).
-        if let Ok(mut running) = self.control.running.lock() {
-            running.retain(|pid| Path::new(&format!("/proc/{pid}")).exists());
-        }
-        r
     }
 }
 
