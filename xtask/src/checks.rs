@@ -20,9 +20,9 @@ struct Step {
     /// Steps of other lanes it needs (the browser tests need the page and `lab-native`).
     after: &'static [&'static str],
     /// Background work: runs at the lowest CPU priority (`nice -n 19`) beside the steps on the way to
-    /// the browser tests (`build`, `web-build`) and the ones that measure in real time (`test`, the
-    /// browser tests, which start once the native tests are done: the emulated rig's tests in both
-    /// run in real time).
+    /// the tests in real time (`build`, `web-build`, `test`) and those tests themselves (`test-rig`,
+    /// `e2e-rig`, which get a core whenever they need one). The page's browser tests are background
+    /// too: they check behaviour, not timing, and share the cores with the lints and docs.
     niced: bool,
 }
 
@@ -35,6 +35,14 @@ pub const WEB_TARGET_DIR: &str = "target/web-lane";
 pub const WASM_TEST_TARGET_DIR: &str = "target/wasm-test-lane";
 
 const NATIVE: &str = "native";
+/// The lane of the tests that run in real time (lab-native's rig tests, then the Rig tab's browser
+/// tests): one at a time, at normal priority, once nothing else does at normal priority
+/// ([`AFTER_THE_FOREGROUND_BUILDS`]); what runs beside them is background work at `nice -n 19`.
+const REAL_TIME: &str = "real-time";
+/// The steps at normal priority that the tests in real time (and the page's tests) wait for: the
+/// builds they use and the native tests, whose learning tests load both cores. Beside any of them,
+/// the real-time path missed its deadlines on two cores (BENCHMARKS.md, "The test suite on a fresh clone").
+const AFTER_THE_FOREGROUND_BUILDS: &[&str] = &["build", "web-build", "test"];
 const WEB: &str = "web";
 const WASM_TEST: &str = "wasm-test";
 
@@ -67,7 +75,7 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "test",
-        what: "native tests (cargo nextest run --workspace + the doc tests; cargo test --workspace without nextest)",
+        what: "native tests but the real-time rig's (cargo nextest run --workspace + the doc tests; cargo test --workspace, all of them, without nextest)",
         needs: &[],
         lane: NATIVE,
         after: &[],
@@ -138,11 +146,19 @@ const STEPS: &[Step] = &[
         niced: true,
     },
     Step {
+        name: "test-rig",
+        what: "lab-native's real-time rig tests (emulator, host and HIL double over ptys at 500 Hz), one at a time",
+        needs: &[],
+        lane: REAL_TIME,
+        after: AFTER_THE_FOREGROUND_BUILDS,
+        niced: false,
+    },
+    Step {
         name: "e2e-rig",
         what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
-        lane: "browser",
-        after: &["web-build", "test", "clippy", "doc", "clippy-wasm", "doc-wasm", "wasm-test", "no-std", "firmware"],
+        lane: REAL_TIME,
+        after: AFTER_THE_FOREGROUND_BUILDS,
         niced: false,
     },
     Step {
@@ -150,8 +166,8 @@ const STEPS: &[Step] = &[
         what: "browser end-to-end tests of the page, its layout and camera (playwright-core + headless chromium)",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: "browser",
-        after: &["web-build", "test"],
-        niced: false,
+        after: AFTER_THE_FOREGROUND_BUILDS,
+        niced: true,
     },
 ];
 
@@ -229,18 +245,23 @@ pub fn run(args: &[String]) -> Result<(), String> {
 }
 
 fn print_summary(tb: &Toolbox, timings: &[schedule::Timing], total: f64) {
-    println!("\n==> summary (each step's own wall time; steps of different lanes overlap)");
+    println!("\n==> summary (each step's own wall time and CPU time; steps of different lanes overlap)");
     let installs: f64 = tb.installs.iter().map(|(_, s)| s).sum();
     if installs > 0.0 {
         println!("    {installs:>7.1} s  installing tools");
     }
-    for (name, secs, ok) in timings {
-        println!("    {secs:>7.1} s  {name:<12} {}", if *ok { "ok" } else { "FAILED" });
+    println!("       wall      CPU  step");
+    for (name, secs, cpu, ok) in timings {
+        println!("    {secs:>7.1} s {cpu:>6.0} s  {name:<12} {}", if *ok { "ok" } else { "FAILED" });
     }
     for m in &tb.missing_optional {
         println!("    skipped: {m}");
     }
-    println!("    {total:>7.1} s  total (wall)");
+    let cpu: f64 = timings.iter().map(|(_, _, c, _)| c).sum();
+    println!(
+        "    {total:>7.1} s {cpu:>6.0} s  total (wall; CPU of the steps' commands, user + system, on {} cores)",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
 }
 
 fn cargo(tb: &Toolbox, args: &[&str]) -> Command {
@@ -270,6 +291,9 @@ fn has_nextest(tb: &Toolbox) -> bool {
         .status()
         .is_ok_and(|s| s.success())
 }
+
+/// lab-native's tests that run the emulated rig in real time (nextest's filter).
+const RIG_TESTS: &str = "binary_id(lab-native::rig)";
 
 fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
     match name {
@@ -327,19 +351,26 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         "test" => {
             if has_nextest(tb) {
                 // Every test of every binary in one queue over both cores (`cargo test` runs the
-                // binaries one after another, so one long test held a core idle); then lab-native's
-                // real-time rig tests alone, one at a time (`.config/nextest.toml`), as `cargo test`
-                // ran them: beside the learning tests they missed their 20 ms deadlines; doc tests apart.
-                let rig = "binary_id(lab-native::rig)";
+                // binaries one after another, so one long test held a core idle), but lab-native's
+                // real-time rig tests (step `test-rig`); doc tests apart.
                 out.run(cargo(
                     tb,
-                    &["nextest", "run", "--workspace", "--locked", "--no-fail-fast", "-E", &format!("not {rig}")],
+                    &["nextest", "run", "--workspace", "--locked", "--no-fail-fast", "-E", &format!("not {RIG_TESTS}")],
                 ))?;
-                out.run(cargo(tb, &["nextest", "run", "--workspace", "--locked", "--no-fail-fast", "-E", rig]))?;
                 out.run(cargo(tb, &["test", "--workspace", "--doc", "--locked"]))
             } else {
-                out.line("    (no cargo-nextest here: cargo test, one test binary after another)");
+                out.line("    (no cargo-nextest here: cargo test, one test binary after another, the rig's too)");
                 out.run(cargo(tb, &["test", "--workspace", "--locked"]))
+            }
+        }
+        // lab-native's real-time rig tests alone, one at a time (`.config/nextest.toml`), as `cargo
+        // test` runs them: beside the learning tests they missed their 20 ms deadlines.
+        "test-rig" => {
+            if has_nextest(tb) {
+                out.run(cargo(tb, &["nextest", "run", "--workspace", "--locked", "--no-fail-fast", "-E", RIG_TESTS]))
+            } else {
+                out.line("    (no cargo-nextest here: the `test` step ran them with the rest)");
+                Ok(())
             }
         }
         "wasm-test" => {
@@ -357,9 +388,8 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         }
         "e2e" | "e2e-rig" => {
             let root = tools::workspace_root();
-            // On a quiet machine, one browser at a time, the rig's first: beside the page's tests or
-            // the background builds the rig's real-time path missed its deadlines on this 2-core
-            // machine (BENCHMARKS.md, "The test suite on a fresh clone").
+            // The rig's in the real-time lane at normal priority, the page's in the background
+            // (BENCHMARKS.md, "The test suite on a fresh clone").
             let (group, dir) = if name == "e2e" { ("page,layout", "target/e2e") } else { ("rig", "target/e2e-rig") };
             let mut c = tb.command("node");
             c.arg(root.join("tests/e2e/run.mjs"))

@@ -28,6 +28,30 @@ pub struct Control {
     running: Mutex<Vec<u32>>,
 }
 
+/// Wait for `child` and return its exit status with the CPU seconds (user + system) it and the
+/// descendants it waited for used — `wait4(2)`'s resource usage, which std's `Child::wait` drops.
+fn wait_with_cpu(child: &Child) -> std::io::Result<(std::process::ExitStatus, f64)> {
+    use std::os::unix::process::ExitStatusExt;
+    let pid = libc::pid_t::try_from(child.id()).map_err(std::io::Error::other)?;
+    let mut status: libc::c_int = 0;
+    // SAFETY: `rusage` is plain data (integers and timevals), valid when zeroed.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    loop {
+        // SAFETY: `pid` is our own unreaped child (std has not waited for it); both pointers are
+        // to live locals of the right types for the duration of the call.
+        let r = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+        if r == pid {
+            break;
+        }
+        let e = std::io::Error::last_os_error();
+        if e.kind() != std::io::ErrorKind::Interrupted {
+            return Err(e);
+        }
+    }
+    let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    Ok((std::process::ExitStatus::from_raw(status), secs(usage.ru_utime) + secs(usage.ru_stime)))
+}
+
 impl Control {
     /// Stop every running child and its descendants; no new command starts after this.
     pub fn cancel(&self) {
@@ -74,17 +98,19 @@ pub struct Out {
     sink: Sink,
     control: Arc<Control>,
     niced: bool,
+    /// CPU seconds used so far by the commands this step ran ([`wait_with_cpu`]).
+    cpu_secs: Mutex<f64>,
 }
 
 impl Out {
     /// Live output on the terminal, normal priority.
     pub fn terminal() -> Self {
-        Self { sink: Sink::Terminal, control: Arc::new(Control::default()), niced: false }
+        Self { sink: Sink::Terminal, control: Arc::new(Control::default()), niced: false, cpu_secs: Mutex::new(0.0) }
     }
 
     fn to_file(path: &Path, control: Arc<Control>, niced: bool) -> Result<Self, String> {
         let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Ok(Self { sink: Sink::File(Mutex::new(file)), control, niced })
+        Ok(Self { sink: Sink::File(Mutex::new(file)), control, niced, cpu_secs: Mutex::new(0.0) })
     }
 
     /// One line of the step's own output.
@@ -104,13 +130,16 @@ impl Out {
         let shown = shown(&cmd);
         let dir = cmd.get_current_dir().map(|d| format!(" (in {})", d.display())).unwrap_or_default();
         self.line(format!("    $ {shown}{dir}"));
-        let mut child = self.spawn(cmd)?;
-        let status = child.wait().map_err(|e| format!("cannot wait for {shown}: {e}"));
+        let child = self.spawn(cmd)?;
+        let waited = wait_with_cpu(&child).map_err(|e| format!("cannot wait for {shown}: {e}"));
         // The child has exited: forget it (its pid may be reused).
         if let Ok(mut running) = self.control.running.lock() {
             running.retain(|pid| *pid != child.id());
         }
-        let status = status?;
+        let (status, cpu) = waited?;
+        if let Ok(mut total) = self.cpu_secs.lock() {
+            *total += cpu;
+        }
         if status.success() {
             Ok(())
         } else if self.control.is_cancelled() {
@@ -179,8 +208,15 @@ pub struct Job {
     pub niced: bool,
 }
 
-/// A finished step: name, seconds, passed.
-pub type Timing = (&'static str, f64, bool);
+/// A finished step: its name, wall seconds, CPU seconds (its commands', descendants included), passed.
+pub type Timing = (&'static str, f64, f64, bool);
+
+impl Out {
+    /// CPU seconds the commands this step ran have used.
+    pub fn cpu_secs(&self) -> f64 {
+        self.cpu_secs.lock().map(|s| *s).unwrap_or(0.0)
+    }
+}
 
 /// Run `jobs` in order, one at a time, with live output; stops at the first failure.
 pub fn serial(jobs: &[Job], run: impl Fn(&str, &Out) -> Result<(), String>) -> (Vec<Timing>, Result<(), String>) {
@@ -188,8 +224,9 @@ pub fn serial(jobs: &[Job], run: impl Fn(&str, &Out) -> Result<(), String>) -> (
     for job in jobs {
         println!("\n==> [{}] {}", job.name, job.what);
         let t = Instant::now();
-        let r = run(job.name, &Out::terminal());
-        timings.push((job.name, t.elapsed().as_secs_f64(), r.is_ok()));
+        let out = Out::terminal();
+        let r = run(job.name, &out);
+        timings.push((job.name, t.elapsed().as_secs_f64(), out.cpu_secs(), r.is_ok()));
         if let Err(e) = r {
             return (timings, Err(format!("step `{}` failed: {e}", job.name)));
         }
@@ -214,7 +251,7 @@ pub fn lanes(
     let mut failure: Option<String> = None;
     let run = &run;
     std::thread::scope(|scope| {
-        let (tx, rx) = mpsc::channel::<(usize, f64, Result<(), String>)>();
+        let (tx, rx) = mpsc::channel::<(usize, f64, f64, Result<(), String>)>();
         loop {
             if failure.is_none() {
                 for i in 0..jobs.len() {
@@ -242,7 +279,7 @@ pub fn lanes(
                     scope.spawn(move || {
                         let t = Instant::now();
                         let r = run(job.name, &out);
-                        let _ = tx.send((i, t.elapsed().as_secs_f64(), r));
+                        let _ = tx.send((i, t.elapsed().as_secs_f64(), out.cpu_secs(), r));
                     });
                 }
             }
@@ -250,14 +287,14 @@ pub fn lanes(
                 break;
             }
             match rx.recv_timeout(Duration::from_secs(120)) {
-                Ok((i, secs, r)) => {
+                Ok((i, secs, cpu, r)) => {
                     let job = &jobs[i];
                     let ok = r.is_ok();
                     state[i] = if ok { Phase::Passed } else { Phase::Failed };
-                    timings.push((job.name, secs, ok));
+                    timings.push((job.name, secs, cpu, ok));
                     let log = logs.join(format!("{}.log", job.name));
                     println!(
-                        "\n==> [{}] {} in {secs:.1} s (at {:.0} s) — {}",
+                        "\n==> [{}] {} in {secs:.1} s, {cpu:.0} s of CPU (at {:.0} s) — {}",
                         job.name,
                         if ok { "ok" } else { "FAILED" },
                         t0.elapsed().as_secs_f64(),
@@ -354,6 +391,27 @@ mod tests {
     }
 
     #[test]
+    fn a_step_reports_the_cpu_time_of_its_commands_and_their_children() {
+        let jobs = [job("busy", "a", &[]), job("idle", "b", &[])];
+        let logs = crate::tools::workspace_root().join("target/xtask-schedule-test-cpu");
+        let (timings, r) = lanes(&jobs, &logs, |name, out| {
+            let mut c = Command::new("sh");
+            // `busy`: a grandchild spins for ≈ 0.5 s of CPU; `idle`: sleeps as long.
+            let script = if name == "busy" {
+                "sh -c 'end=$(($(date +%s%N) + 500000000)); while [ $(date +%s%N) -lt $end ]; do :; done'"
+            } else {
+                "sleep 0.5"
+            };
+            c.args(["-c", script]);
+            out.run(c)
+        });
+        r.unwrap();
+        let cpu = |n: &str| timings.iter().find(|t| t.0 == n).unwrap().2;
+        assert!(cpu("busy") > 0.3, "{timings:?}");
+        assert!(cpu("idle") < 0.1, "{timings:?}");
+    }
+
+    #[test]
     fn a_failure_stops_the_running_steps_and_starts_no_more() {
         let jobs = [job("slow", "a", &[]), job("bad", "b", &[]), job("never", "a", &[])];
         let logs = crate::tools::workspace_root().join("target/xtask-schedule-test-fail");
@@ -373,7 +431,7 @@ mod tests {
         let e = r.unwrap_err();
         assert!(e.contains("`bad`") && e.contains("planted"), "{e}");
         assert!(t.elapsed() < Duration::from_secs(10), "the running `sleep 30` was stopped");
-        assert!(timings.iter().all(|(n, _, _)| *n != "never"), "{timings:?}");
-        assert!(timings.iter().any(|(n, _, ok)| *n == "slow" && !ok), "{timings:?}");
+        assert!(timings.iter().all(|(n, ..)| *n != "never"), "{timings:?}");
+        assert!(timings.iter().any(|(n, _, _, ok)| *n == "slow" && !ok), "{timings:?}");
     }
 }
