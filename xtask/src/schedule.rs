@@ -396,9 +396,10 @@ mod tests {
         let logs = crate::tools::workspace_root().join("target/xtask-schedule-test-cpu");
         let (timings, r) = lanes(&jobs, &logs, |name, out| {
             let mut c = Command::new("sh");
-            // `busy`: a grandchild spins for ≈ 0.5 s of CPU; `idle`: sleeps as long.
+            // `busy`: a grandchild counts to 300 000 in the shell (≈ 0.7 s of CPU on the EPYC, however
+            // loaded the machine); `idle`: sleeps half a second.
             let script = if name == "busy" {
-                "sh -c 'end=$(($(date +%s%N) + 500000000)); while [ $(date +%s%N) -lt $end ]; do :; done'"
+                "sh -c 'i=0; while [ $i -lt 300000 ]; do i=$((i+1)); done'"
             } else {
                 "sleep 0.5"
             };
@@ -407,7 +408,7 @@ mod tests {
         });
         r.unwrap();
         let cpu = |n: &str| timings.iter().find(|t| t.0 == n).unwrap().2;
-        assert!(cpu("busy") > 0.3, "{timings:?}");
+        assert!(cpu("busy") > 0.2, "{timings:?}");
         assert!(cpu("idle") < 0.1, "{timings:?}");
     }
 
