@@ -398,11 +398,8 @@ mod tests {
             let mut c = Command::new("sh");
             // `busy`: a grandchild counts to 300 000 in the shell (≈ 0.7 s of CPU on the EPYC, however
             // loaded the machine); `idle`: sleeps half a second.
-            let script = if name == "busy" {
-                "sh -c 'i=0; while [ $i -lt 300000 ]; do i=$((i+1)); done'"
-            } else {
-                "sleep 0.5"
-            };
+            let script =
+                if name == "busy" { "sh -c 'i=0; while [ $i -lt 300000 ]; do i=$((i+1)); done'" } else { "sleep 0.5" };
             c.args(["-c", script]);
             out.run(c)
         });
