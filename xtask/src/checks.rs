@@ -14,17 +14,23 @@ struct Step {
     what: &'static str,
     needs: &'static [Need],
     /// The build it shares ([`schedule`]): `native` (`target/`), `web` ([`WEB_TARGET_DIR`]),
-    /// `wasm-test` ([`WASM_TEST_TARGET_DIR`]), `firmware` (its own workspace), `browser` (one
-    /// Chromium at a time).
+    /// `wasm-test` ([`WASM_TEST_TARGET_DIR`]), `firmware` (its own workspace), or a browser
+    /// ([`REAL_TIME`] for the Rig tab's tests, `browser` for the page's).
     lane: &'static str,
     /// Steps of other lanes it needs (the browser tests need the page and `lab-native`).
     after: &'static [&'static str],
-    /// Background work: runs at the lowest CPU priority (`nice -n 19`) beside the steps on the way to
-    /// the tests in real time (`build`, `web-build`, `test`) and those tests themselves (`test-rig`,
-    /// `e2e-rig`, which get a core whenever they need one). The page's browser tests are background
-    /// too: they check behaviour, not timing, and share the cores with the lints and docs.
-    niced: bool,
+    /// Its CPU priority ([`FOREGROUND`], [`BROWSER`] or [`BACKGROUND`]).
+    nice: u8,
 }
+
+/// Normal priority: the builds the tests wait for, the native tests, and the tests in real time.
+const FOREGROUND: u8 = 0;
+/// The page's browser tests: they check behaviour, not timing, and run beside the real-time tests,
+/// which take a core from them whenever they need one (nice 0 against 10: weights 1024 against 110
+/// in the kernel's scheduler), while they get ≈ 7× the share of the background builds (110 against 15).
+const BROWSER: u8 = 10;
+/// Lints, docs, the wasm tests and the firmware: the lowest priority, filling what the others leave idle.
+const BACKGROUND: u8 = 19;
 
 /// The web lane's cargo target directory (relative to the workspace root): its wasm32 builds run at
 /// the same time as the native lane's, and cargo locks a target directory for one build at a time.
@@ -35,10 +41,14 @@ pub const WEB_TARGET_DIR: &str = "target/web-lane";
 pub const WASM_TEST_TARGET_DIR: &str = "target/wasm-test-lane";
 
 const NATIVE: &str = "native";
-/// The lane of the tests that run in real time (lab-native's rig tests, then the Rig tab's browser
-/// tests): one at a time, at normal priority, once nothing else does at normal priority
-/// ([`AFTER_THE_FOREGROUND_BUILDS`]); what runs beside them is background work at `nice -n 19`.
+/// The lane of the Rig tab's browser tests, which run in real time: after lab-native's real-time rig
+/// tests (`test-rig`, in the native lane: the HIL tests run `cargo build`, which waits for the
+/// native target directory's lock, so nothing else of that lane may hold it meanwhile), at normal
+/// priority, once nothing else runs at normal priority; what runs beside them is the page's browser
+/// tests and the background work, niced.
 const REAL_TIME: &str = "real-time";
+/// [`AFTER_THE_FOREGROUND_BUILDS`] and lab-native's real-time rig tests: one real-time test at a time.
+const AFTER_THE_NATIVE_RIG_TESTS: &[&str] = &["build", "web-build", "test", "test-rig"];
 /// The steps at normal priority that the tests in real time (and the page's tests) wait for: the
 /// builds they use and the native tests, whose learning tests load both cores. Beside any of them,
 /// the real-time path missed its deadlines on two cores (BENCHMARKS.md, "The test suite on a fresh clone").
@@ -47,14 +57,14 @@ const WEB: &str = "web";
 const WASM_TEST: &str = "wasm-test";
 
 const STEPS: &[Step] = &[
-    Step { name: "fmt", what: "cargo fmt --check", needs: &[], lane: NATIVE, after: &[], niced: false },
+    Step { name: "fmt", what: "cargo fmt --check", needs: &[], lane: NATIVE, after: &[], nice: FOREGROUND },
     Step {
         name: "core-deps",
         what: "lab-core's dependency tree has no web-sys/js-sys/wasm-bindgen/wgpu/serialport",
         needs: &[],
         lane: NATIVE,
         after: &[],
-        niced: false,
+        nice: FOREGROUND,
     },
     Step {
         name: "layers",
@@ -63,7 +73,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        niced: false,
+        nice: FOREGROUND,
     },
     Step {
         name: "build",
@@ -71,7 +81,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        niced: false,
+        nice: FOREGROUND,
     },
     Step {
         name: "test",
@@ -79,7 +89,15 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        niced: false,
+        nice: FOREGROUND,
+    },
+    Step {
+        name: "test-rig",
+        what: "lab-native's real-time rig tests (emulator, host and HIL double over ptys at 500 Hz), one at a time",
+        needs: &[],
+        lane: NATIVE,
+        after: AFTER_THE_FOREGROUND_BUILDS,
+        nice: FOREGROUND,
     },
     Step {
         name: "clippy",
@@ -87,7 +105,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        niced: true,
+        nice: BACKGROUND,
     },
     Step {
         name: "doc",
@@ -95,7 +113,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        niced: true,
+        nice: BACKGROUND,
     },
     Step {
         name: "web-build",
@@ -103,7 +121,7 @@ const STEPS: &[Step] = &[
         needs: &[Need::WasmTarget, Need::WasmBindgen, Need::Trunk],
         lane: WEB,
         after: &[],
-        niced: false,
+        nice: FOREGROUND,
     },
     Step {
         name: "clippy-wasm",
@@ -111,7 +129,7 @@ const STEPS: &[Step] = &[
         needs: &[Need::WasmTarget],
         lane: WEB,
         after: &[],
-        niced: true,
+        nice: BACKGROUND,
     },
     Step {
         name: "doc-wasm",
@@ -119,23 +137,15 @@ const STEPS: &[Step] = &[
         needs: &[Need::WasmTarget],
         lane: WEB,
         after: &[],
-        niced: true,
+        nice: BACKGROUND,
     },
     Step {
         name: "wasm-test",
-        what: "wasm-pack test --node core and web/view (the page's view geometry, without wgpu)",
+        what: "wasm-pack test --node: lab-core for wasm32 without std (--no-default-features --features libm: the no-std proof) and its tests, then web/view (the page's view geometry, without wgpu)",
         needs: &[Need::WasmTarget, Need::WasmBindgen, Need::WasmPack],
         lane: WASM_TEST,
         after: &[],
-        niced: true,
-    },
-    Step {
-        name: "no-std",
-        what: "lab-core builds without std for wasm32 (for bare metal, thumbv6m, the `firmware` step builds it)",
-        needs: &[Need::WasmTarget],
-        lane: WASM_TEST,
-        after: &[],
-        niced: true,
+        nice: BACKGROUND,
     },
     Step {
         name: "firmware",
@@ -143,23 +153,15 @@ const STEPS: &[Step] = &[
         needs: &[Need::FirmwareTarget],
         lane: "firmware",
         after: &[],
-        niced: true,
-    },
-    Step {
-        name: "test-rig",
-        what: "lab-native's real-time rig tests (emulator, host and HIL double over ptys at 500 Hz), one at a time",
-        needs: &[],
-        lane: REAL_TIME,
-        after: AFTER_THE_FOREGROUND_BUILDS,
-        niced: false,
+        nice: BACKGROUND,
     },
     Step {
         name: "e2e-rig",
         what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: REAL_TIME,
-        after: AFTER_THE_FOREGROUND_BUILDS,
-        niced: false,
+        after: AFTER_THE_NATIVE_RIG_TESTS,
+        nice: FOREGROUND,
     },
     Step {
         name: "e2e",
@@ -167,7 +169,7 @@ const STEPS: &[Step] = &[
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: "browser",
         after: AFTER_THE_FOREGROUND_BUILDS,
-        niced: true,
+        nice: BROWSER,
     },
 ];
 
@@ -211,6 +213,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
         .collect();
 
     let t_all = Instant::now();
+    let machine_at_start = MachineCpu::now();
     println!("==> checking tools");
     let mut tb = Toolbox::new()?;
     let mut needs: Vec<Need> = Vec::new();
@@ -226,7 +229,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
 
     let jobs: Vec<schedule::Job> = selected
         .iter()
-        .map(|s| schedule::Job { name: s.name, what: s.what, lane: s.lane, after: s.after, niced: s.niced })
+        .map(|s| schedule::Job { name: s.name, what: s.what, lane: s.lane, after: s.after, nice: s.nice })
         .collect();
     let run_one = |name: &str, out: &Out| run_step(&tb, name, out);
     let (timings, result) = if one_at_a_time || jobs.len() == 1 {
@@ -241,7 +244,34 @@ pub fn run(args: &[String]) -> Result<(), String> {
         schedule::lanes(&jobs, &logs, run_one)
     };
     print_summary(&tb, &timings, t_all.elapsed().as_secs_f64());
+    if let (Some(a), Some(b)) = (machine_at_start, MachineCpu::now()) {
+        println!(
+            "    machine: {:.0} s of CPU busy during the run (every process, the browsers' renderers too), {:.0} s stolen by the VM's other tenants",
+            b.busy_secs - a.busy_secs,
+            b.steal_secs - a.steal_secs
+        );
+    }
     result
+}
+
+/// The whole machine's CPU time so far, from `/proc/stat` (Linux): what the steps' own accounting
+/// misses (processes their commands do not wait for, such as Chromium's renderers).
+struct MachineCpu {
+    /// user + nice + system + irq + softirq, seconds over all cores.
+    busy_secs: f64,
+    /// Time the hypervisor gave to other guests while this one wanted to run.
+    steal_secs: f64,
+}
+
+impl MachineCpu {
+    fn now() -> Option<Self> {
+        let stat = std::fs::read_to_string("/proc/stat").ok()?;
+        let ticks: Vec<f64> =
+            stat.lines().next()?.split_whitespace().skip(1).map(|t| t.parse().unwrap_or(0.0)).collect();
+        // USER_HZ is 100 on every Linux architecture the project runs on.
+        let field = |i: usize| ticks.get(i).copied().unwrap_or(0.0) / 100.0;
+        Some(Self { busy_secs: field(0) + field(1) + field(2) + field(5) + field(6), steal_secs: field(7) })
+    }
 }
 
 fn print_summary(tb: &Toolbox, timings: &[schedule::Timing], total: f64) {
@@ -326,26 +356,6 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         "layers" => layers(out),
         "doc" => doc(tb, out),
         "doc-wasm" => doc_wasm(tb, out),
-        // Bare metal without std (thumbv6m, the RP2040) is the `firmware` step's proof: the bridge
-        // firmware depends on lab-core with `default-features = false, features = ["libm"]`, the same
-        // feature set as here, and builds it for thumbv6m-none-eabi (issue 16, item 7). lab-core
-        // itself is the dev build `wasm-test` made before (the same profile and features); its
-        // dependencies are built here without their `std` features.
-        "no-std" => out.run(wasm_test(cargo(
-            tb,
-            &[
-                "build",
-                "-p",
-                "lab-core",
-                "--lib",
-                "--target",
-                "wasm32-unknown-unknown",
-                "--no-default-features",
-                "--features",
-                "libm",
-                "--locked",
-            ],
-        ))),
         "firmware" => crate::firmware::lint_and_build(tb, out).map(|_| ()),
         "build" => out.run(cargo(tb, &["test", "--workspace", "--no-run", "--locked"])),
         "test" => {
@@ -373,13 +383,20 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
                 Ok(())
             }
         }
+        // lab-core's features here are the ones lab-web-view asks for (`libm`, not `default`, which
+        // names the same code but is a different feature set to cargo): web/view's tests reuse the
+        // wasm32 lab-core built for core's, and that build, without `std`, is the proof that lab-core
+        // builds as `no_std` (a build of `-p lab-core` alone resolved the proc macros' features
+        // differently and compiled serde and lab-core a third time, issue 16 item 7). Bare metal
+        // (thumbv6m, the RP2040) is the `firmware` step's proof: the bridge firmware depends on
+        // lab-core with the same `default-features = false, features = ["libm"]`.
         "wasm-test" => {
-            for krate in ["core", "web/view"] {
-                let mut c = tb.command("wasm-pack");
-                c.args(["test", "--node", krate]);
-                out.run(wasm_test(c))?;
-            }
-            Ok(())
+            let mut core = tb.command("wasm-pack");
+            core.args(["test", "--node", "core", "--no-default-features", "--features", "libm"]);
+            out.run(wasm_test(core))?;
+            let mut view = tb.command("wasm-pack");
+            view.args(["test", "--node", "web/view"]);
+            out.run(wasm_test(view))
         }
         "web-build" => {
             let mut c = tb.command("trunk");

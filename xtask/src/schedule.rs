@@ -8,9 +8,9 @@
 //! `target/xtask-test/<step>.log`, which is printed whole when the step ends, so the logs of steps
 //! running at the same time never interleave.
 //!
-//! Background steps (lints, docs, the wasm tests, the firmware) run at the lowest CPU priority
-//! (`nice -n 19`): they fill the time the other steps leave idle, so the builds the browser tests wait for and the steps that measure something in
-//! real time (the native tests' emulated rig, the browser) get the cores when they need them.
+//! Each step runs at its own niceness ([`Job::nice`]): background work (lints, docs, the wasm tests,
+//! the firmware) at the lowest CPU priority fills the time the other steps leave idle, so the builds
+//! the tests wait for and the tests that run in real time get the cores when they need them.
 
 use std::fs::File;
 use std::io::Write;
@@ -97,7 +97,8 @@ enum Sink {
 pub struct Out {
     sink: Sink,
     control: Arc<Control>,
-    niced: bool,
+    /// The niceness its commands run at (0: normal priority).
+    nice: u8,
     /// CPU seconds used so far by the commands this step ran ([`wait_with_cpu`]).
     cpu_secs: Mutex<f64>,
 }
@@ -105,12 +106,12 @@ pub struct Out {
 impl Out {
     /// Live output on the terminal, normal priority.
     pub fn terminal() -> Self {
-        Self { sink: Sink::Terminal, control: Arc::new(Control::default()), niced: false, cpu_secs: Mutex::new(0.0) }
+        Self { sink: Sink::Terminal, control: Arc::new(Control::default()), nice: 0, cpu_secs: Mutex::new(0.0) }
     }
 
-    fn to_file(path: &Path, control: Arc<Control>, niced: bool) -> Result<Self, String> {
+    fn to_file(path: &Path, control: Arc<Control>, nice: u8) -> Result<Self, String> {
         let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Ok(Self { sink: Sink::File(Mutex::new(file)), control, niced, cpu_secs: Mutex::new(0.0) })
+        Ok(Self { sink: Sink::File(Mutex::new(file)), control, nice, cpu_secs: Mutex::new(0.0) })
     }
 
     /// One line of the step's own output.
@@ -154,7 +155,7 @@ impl Out {
             return Err("cancelled: another step failed".into());
         }
         let shown = shown(&cmd);
-        let mut cmd = if self.niced { niced(&cmd) } else { cmd };
+        let mut cmd = if self.nice > 0 { niced(&cmd, self.nice) } else { cmd };
         if let Sink::File(f) = &self.sink {
             let f = f.lock().map_err(|_| "log file lock poisoned".to_string())?;
             let out = f.try_clone().map_err(|e| format!("log file: {e}"))?;
@@ -169,10 +170,10 @@ impl Out {
     }
 }
 
-/// `nice -n 19 <cmd>`, with `cmd`'s arguments, environment changes and directory.
-fn niced(cmd: &Command) -> Command {
+/// `nice -n <nice> <cmd>`, with `cmd`'s arguments, environment changes and directory.
+fn niced(cmd: &Command, nice: u8) -> Command {
     let mut c = Command::new("nice");
-    c.args(["-n", "19"]).arg(cmd.get_program()).args(cmd.get_args());
+    c.arg("-n").arg(nice.to_string()).arg(cmd.get_program()).args(cmd.get_args());
     for (k, v) in cmd.get_envs() {
         match v {
             Some(v) => c.env(k, v),
@@ -204,8 +205,8 @@ pub struct Job {
     pub lane: &'static str,
     /// Steps (of other lanes) that must have passed first, where they are part of the run.
     pub after: &'static [&'static str],
-    /// Compile-only work: lower CPU priority.
-    pub niced: bool,
+    /// The niceness its commands run at: 0 for normal priority, up to 19 for background work.
+    pub nice: u8,
 }
 
 /// A finished step: its name, wall seconds, CPU seconds (its commands', descendants included), passed.
@@ -260,7 +261,7 @@ pub fn lanes(
                     }
                     let job = &jobs[i];
                     let log = logs.join(format!("{}.log", job.name));
-                    let out = match Out::to_file(&log, control.clone(), job.niced) {
+                    let out = match Out::to_file(&log, control.clone(), job.nice) {
                         Ok(o) => o,
                         Err(e) => {
                             failure = Some(e);
@@ -365,7 +366,7 @@ mod tests {
     use super::*;
 
     fn job(name: &'static str, lane: &'static str, after: &'static [&'static str]) -> Job {
-        Job { name, what: "", lane, after, niced: false }
+        Job { name, what: "", lane, after, nice: 0 }
     }
 
     #[test]
