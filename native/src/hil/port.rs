@@ -10,7 +10,9 @@
 //!
 //! Safety, in layers: the runner's watchdog (5 ticks without a command ⇒ 0 V, amplifier off); a Stop
 //! or an amplifier-off command from the host is also written to the card at once, from the host's
-//! thread, so a card whose task stopped delivering is still made safe within one period; the card's
+//! thread, so a card whose task stopped delivering is still made safe within one period; a fault the
+//! card reports (amplifier fault, stall error, a failed write) is answered from the bridge's thread in
+//! the period that read it, before the host has heard of it; the card's
 //! own **hardware watchdog** (`hil_watchdog_*`, expiration state 0 V and the enable line low) trips
 //! 100 ms after the last tick if the whole process stalls; a read error writes the safe output before
 //! it is reported; and dropping the port (every way out, and the panic hook) writes it again, stops the
@@ -19,7 +21,7 @@
 use super::api::{Handle, HilApi, HARDWARE_CLOCK_0, INFINITE_SAMPLES};
 use super::channels::Channels;
 use crate::error::{CliError, CliResult};
-use lab_core::protocol::bridge::{Output, Readings};
+use lab_core::protocol::bridge::{Output, Readings, DEVICE_FAULTS};
 use lab_core::protocol::frame::{features, status, DeviceKind, Frame, Info};
 use lab_core::protocol::{
     PlainDevice, Runner, RunnerEvent, RunnerHooks, DEFAULT_WATCHDOG_PERIODS, PROTOCOL_MINOR, PROTOCOL_VERSION, TICK_HZ,
@@ -500,8 +502,17 @@ fn bridge_loop(shared: &Shared, layout: &Layout, to_host: &Sender<Result<Vec<u8>
                 }
             }
             let t_us = (tick * 1_000_000 / u64::from(TICK_HZ)) as u32;
-            runner.end_tick(&readings, t_us, false).map(|(_, wire)| wire.as_bytes().to_vec())
+            let wire = runner.end_tick(&readings, t_us, false).map(|(_, wire)| wire.as_bytes().to_vec());
+            (wire, readings.flags & DEVICE_FAULTS != 0)
         };
+        let (wire, faulted) = wire;
+        if faulted {
+            // The runner has latched the fault and holds the safe output from the next tick on; a card
+            // is read before it is written, so write it now, in this period, rather than leave the
+            // pre-fault command on the card until then or until the host's Stop comes back (which, on a
+            // loaded machine, took longer than the 2 ms period).
+            shared.write_safe();
+        }
         tick += 1;
         if let Some(bytes) = wire {
             if to_host.send(Ok(bytes)).is_err() {
