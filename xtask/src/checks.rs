@@ -15,7 +15,7 @@ struct Step {
     needs: &'static [Need],
     /// The build it shares ([`schedule`]): `native` (`target/`), `web` ([`WEB_TARGET_DIR`]),
     /// `wasm-test` ([`WASM_TEST_TARGET_DIR`]), `firmware` (its own workspace), or a browser
-    /// ([`REAL_TIME`] for the Rig tab's tests, `browser` for the page's).
+    /// ([`BROWSER_LANE`]).
     lane: &'static str,
     /// Steps of other lanes it needs (the browser tests need the page and `lab-native`).
     after: &'static [&'static str],
@@ -25,9 +25,10 @@ struct Step {
 
 /// Normal priority: the builds the tests wait for, the native tests, and the tests in real time.
 const FOREGROUND: u8 = 0;
-/// The page's browser tests: they check behaviour, not timing, and run beside the real-time tests,
-/// which take a core from them whenever they need one (nice 0 against 10: weights 1024 against 110
-/// in the kernel's scheduler), while they get ≈ 7× the share of the background builds (110 against 15).
+/// The page's browser tests: they check behaviour, not timing, and run beside lab-native's real-time
+/// rig tests, which take a core from them whenever they need one (nice 0 against 10: weights 1024
+/// against 110 in the kernel's scheduler), while they get ≈ 7× the share of the background builds
+/// (110 against 15).
 const BROWSER: u8 = 10;
 /// Lints, docs, the wasm tests and the firmware: the lowest priority, filling what the others leave idle.
 const BACKGROUND: u8 = 19;
@@ -41,13 +42,15 @@ pub const WEB_TARGET_DIR: &str = "target/web-lane";
 pub const WASM_TEST_TARGET_DIR: &str = "target/wasm-test-lane";
 
 const NATIVE: &str = "native";
-/// The lane of the Rig tab's browser tests, which run in real time: after lab-native's real-time rig
-/// tests (`test-rig`, in the native lane: the HIL tests run `cargo build`, which waits for the
-/// native target directory's lock, so nothing else of that lane may hold it meanwhile), at normal
-/// priority, once nothing else runs at normal priority; what runs beside them is the page's browser
-/// tests and the background work, niced.
-const REAL_TIME: &str = "real-time";
-/// [`AFTER_THE_FOREGROUND_BUILDS`] and lab-native's real-time rig tests: one real-time test at a time.
+/// The browsers' lane, one Chromium at a time: the page's tests (niced), then the Rig tab's, in real
+/// time at normal priority once lab-native's real-time rig tests (`test-rig`, native lane) are done.
+/// Beside the page's tests in a second browser, even niced, the Rig tab's path through the test relay
+/// lost nearly every command (run 11 in BENCHMARKS.md); beside background builds it held. The
+/// native rig tests held beside the page's tests.
+const BROWSER_LANE: &str = "browser";
+/// [`AFTER_THE_FOREGROUND_BUILDS`] and lab-native's real-time rig tests: one real-time test at a time
+/// (the HIL tests run `cargo build`, which waits for the native target directory's lock, so they are
+/// in the native lane, before clippy and doc).
 const AFTER_THE_NATIVE_RIG_TESTS: &[&str] = &["build", "web-build", "test", "test-rig"];
 /// The steps at normal priority that the tests in real time (and the page's tests) wait for: the
 /// builds they use and the native tests, whose learning tests load both cores. Beside any of them,
@@ -156,20 +159,20 @@ const STEPS: &[Step] = &[
         nice: BACKGROUND,
     },
     Step {
-        name: "e2e-rig",
-        what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
-        needs: &[Need::Node, Need::Chromium, Need::Playwright],
-        lane: REAL_TIME,
-        after: AFTER_THE_NATIVE_RIG_TESTS,
-        nice: FOREGROUND,
-    },
-    Step {
         name: "e2e",
         what: "browser end-to-end tests of the page, its layout and camera (playwright-core + headless chromium)",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
-        lane: "browser",
+        lane: BROWSER_LANE,
         after: AFTER_THE_FOREGROUND_BUILDS,
         nice: BROWSER,
+    },
+    Step {
+        name: "e2e-rig",
+        what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
+        needs: &[Need::Node, Need::Chromium, Need::Playwright],
+        lane: BROWSER_LANE,
+        after: AFTER_THE_NATIVE_RIG_TESTS,
+        nice: FOREGROUND,
     },
 ];
 
@@ -405,8 +408,8 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         }
         "e2e" | "e2e-rig" => {
             let root = tools::workspace_root();
-            // The rig's in the real-time lane at normal priority, the page's in the background
-            // (BENCHMARKS.md, "The test suite on a fresh clone").
+            // One browser at a time: the page's (niced), then the rig's at normal priority
+            // ([`BROWSER_LANE`]; BENCHMARKS.md, "The test suite on a fresh clone").
             let (group, dir) = if name == "e2e" { ("page,layout", "target/e2e") } else { ("rig", "target/e2e-rig") };
             let mut c = tb.command("node");
             c.arg(root.join("tests/e2e/run.mjs"))
