@@ -25,10 +25,9 @@ struct Step {
 
 /// Normal priority: the builds the tests wait for, the native tests, and the tests in real time.
 const FOREGROUND: u8 = 0;
-/// The page's browser tests: they check behaviour, not timing, and run beside lab-native's real-time
-/// rig tests, which take a core from them whenever they need one (nice 0 against 10: weights 1024
-/// against 110 in the kernel's scheduler), while they get ≈ 7× the share of the background builds
-/// (110 against 15).
+/// The page's browser tests: they check behaviour, not timing, and run last, beside what is left of
+/// the background builds, with ≈ 7× their share of the cores (weights 110 against 15 in the kernel's
+/// scheduler).
 const BROWSER: u8 = 10;
 /// Lints, docs, the wasm tests and the firmware: the lowest priority, filling what the others leave idle.
 const BACKGROUND: u8 = 19;
@@ -42,11 +41,11 @@ pub const WEB_TARGET_DIR: &str = "target/web-lane";
 pub const WASM_TEST_TARGET_DIR: &str = "target/wasm-test-lane";
 
 const NATIVE: &str = "native";
-/// The browsers' lane, one Chromium at a time: the page's tests (niced), then the Rig tab's, in real
-/// time at normal priority once lab-native's real-time rig tests (`test-rig`, native lane) are done.
-/// Beside the page's tests in a second browser, even niced, the Rig tab's path through the test relay
-/// lost nearly every command (run 11 in BENCHMARKS.md); beside background builds it held. The
-/// native rig tests held beside the page's tests.
+/// The browsers' lane, one Chromium at a time: the Rig tab's tests first, in real time at normal
+/// priority once lab-native's real-time rig tests (`test-rig`, native lane) are done, then the page's
+/// tests (niced). The tests in real time run beside niced builds only: beside the page's tests in a
+/// second Chromium, even niced, the Rig tab's path through the test relay lost nearly every command
+/// (run 11 in BENCHMARKS.md), and a native rig test once counted a missed period too many (run 12).
 const BROWSER_LANE: &str = "browser";
 /// [`AFTER_THE_FOREGROUND_BUILDS`] and lab-native's real-time rig tests: one real-time test at a time
 /// (the HIL tests run `cargo build`, which waits for the native target directory's lock, so they are
@@ -159,20 +158,20 @@ const STEPS: &[Step] = &[
         nice: BACKGROUND,
     },
     Step {
-        name: "e2e",
-        what: "browser end-to-end tests of the page, its layout and camera (playwright-core + headless chromium)",
-        needs: &[Need::Node, Need::Chromium, Need::Playwright],
-        lane: BROWSER_LANE,
-        after: AFTER_THE_FOREGROUND_BUILDS,
-        nice: BROWSER,
-    },
-    Step {
         name: "e2e-rig",
         what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: BROWSER_LANE,
         after: AFTER_THE_NATIVE_RIG_TESTS,
         nice: FOREGROUND,
+    },
+    Step {
+        name: "e2e",
+        what: "browser end-to-end tests of the page, its layout and camera (playwright-core + headless chromium)",
+        needs: &[Need::Node, Need::Chromium, Need::Playwright],
+        lane: BROWSER_LANE,
+        after: AFTER_THE_NATIVE_RIG_TESTS,
+        nice: BROWSER,
     },
 ];
 
@@ -408,7 +407,7 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         }
         "e2e" | "e2e-rig" => {
             let root = tools::workspace_root();
-            // One browser at a time: the page's (niced), then the rig's at normal priority
+            // One browser at a time: the rig's at normal priority, then the page's (niced)
             // ([`BROWSER_LANE`]; BENCHMARKS.md, "The test suite on a fresh clone").
             let (group, dir) = if name == "e2e" { ("page,layout", "target/e2e") } else { ("rig", "target/e2e-rig") };
             let mut c = tb.command("node");
