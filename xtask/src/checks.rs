@@ -25,8 +25,8 @@ struct Step {
 
 /// Normal priority: the builds the tests wait for, the native tests, and the tests in real time.
 const FOREGROUND: u8 = 0;
-/// The page's browser tests: they check behaviour, not timing, and run last, beside what is left of
-/// the background builds, with ≈ 7× their share of the cores (weights 110 against 15 in the kernel's
+/// The page's browser tests: they check behaviour, not timing, and run beside what is left of the
+/// background builds, with ≈ 7× their share of the cores (weights 110 against 15 in the kernel's
 /// scheduler).
 const BROWSER: u8 = 10;
 /// Lints, docs, the wasm tests and the firmware: the lowest priority, filling what the others leave idle.
@@ -41,12 +41,17 @@ pub const WEB_TARGET_DIR: &str = "target/web-lane";
 pub const WASM_TEST_TARGET_DIR: &str = "target/wasm-test-lane";
 
 const NATIVE: &str = "native";
-/// The browsers' lane, one Chromium at a time: the Rig tab's tests first, in real time at normal
-/// priority once lab-native's real-time rig tests (`test-rig`, native lane) are done, then the page's
-/// tests (niced). The tests in real time run beside niced builds only: beside the page's tests in a
-/// second Chromium, even niced, the Rig tab's path through the test relay lost nearly every command
-/// (run 11 in BENCHMARKS.md), and a native rig test once counted a missed period too many (run 12).
+/// The browsers' lane, one Chromium at a time: the page's tests (niced) once lab-native's real-time
+/// rig tests (`test-rig`, native lane) are done, beside the background builds; then the Rig tab's
+/// tests, in real time at normal priority, once every other step has passed. Beside the page's tests
+/// in a second Chromium, even niced, the Rig tab's path through the test relay lost nearly every
+/// command (run 11 in BENCHMARKS.md); beside niced builds it once stopped on its own (run 13); alone
+/// it holds. lab-native's rig tests failed once beside the page's browser (run 12) and held beside
+/// niced builds.
 const BROWSER_LANE: &str = "browser";
+/// Every step but the browsers' ([`BROWSER_LANE`]): the Rig tab's tests run on a quiet machine.
+const EVERY_OTHER_STEP: &[&str] =
+    &["build", "web-build", "test", "test-rig", "clippy", "doc", "clippy-wasm", "doc-wasm", "wasm-test", "firmware"];
 /// [`AFTER_THE_FOREGROUND_BUILDS`] and lab-native's real-time rig tests: one real-time test at a time
 /// (the HIL tests run `cargo build`, which waits for the native target directory's lock, so they are
 /// in the native lane, before clippy and doc).
@@ -158,20 +163,20 @@ const STEPS: &[Step] = &[
         nice: BACKGROUND,
     },
     Step {
-        name: "e2e-rig",
-        what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
-        needs: &[Need::Node, Need::Chromium, Need::Playwright],
-        lane: BROWSER_LANE,
-        after: AFTER_THE_NATIVE_RIG_TESTS,
-        nice: FOREGROUND,
-    },
-    Step {
         name: "e2e",
         what: "browser end-to-end tests of the page, its layout and camera (playwright-core + headless chromium)",
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: BROWSER_LANE,
         after: AFTER_THE_NATIVE_RIG_TESTS,
         nice: BROWSER,
+    },
+    Step {
+        name: "e2e-rig",
+        what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
+        needs: &[Need::Node, Need::Chromium, Need::Playwright],
+        lane: BROWSER_LANE,
+        after: EVERY_OTHER_STEP,
+        nice: FOREGROUND,
     },
 ];
 
@@ -407,8 +412,8 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         }
         "e2e" | "e2e-rig" => {
             let root = tools::workspace_root();
-            // One browser at a time: the rig's at normal priority, then the page's (niced)
-            // ([`BROWSER_LANE`]; BENCHMARKS.md, "The test suite on a fresh clone").
+            // One browser at a time: the page's (niced), then the rig's at normal priority on a quiet
+            // machine ([`BROWSER_LANE`]; BENCHMARKS.md, "The test suite on a fresh clone").
             let (group, dir) = if name == "e2e" { ("page,layout", "target/e2e") } else { ("rig", "target/e2e-rig") };
             let mut c = tb.command("node");
             c.arg(root.join("tests/e2e/run.mjs"))
