@@ -70,7 +70,7 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
     if (!relay) {
       relay = await startRelay();
       // This shared 2-core machine: the link's state timeout raised to 1 s (the CLI's tests use 300 ms).
-      pageUrl = `${server.url}?rig-relay=${encodeURIComponent(relay.url)}&rig-state-timeout-ms=1000&render-scale=0.25`;
+      pageUrl = `${server.url}?rig-relay=${encodeURIComponent(relay.url)}&rig-state-timeout-ms=1000&render-scale=0.25&draw-every=6`;
     }
   };
   const emulate = async (name, args) => {

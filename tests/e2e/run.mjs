@@ -37,7 +37,7 @@ const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 // The page at a fixed quarter render scale, for the tests that do not look at the 3D view: software
 // WebGL at full scale cost a core of this 2-core machine per open page (BENCHMARKS.md, "The test
 // suite on a fresh clone"); the tests of the picture itself open it at the page's own scale.
-const lite = (hash = '') => `${server.url}?render-scale=0.25${hash}`;
+const lite = (hash = '') => `${server.url}?render-scale=0.25&draw-every=6${hash}`;
 
 // Wait until the pendulum has been balanced (|α| < 0.2 rad, balance mode) for `seconds` of simulated time.
 async function waitBalanced(page, seconds, timeout) {

@@ -102,6 +102,11 @@ async fn run() -> Result<(), String> {
         renderer.fix_scale(scale);
     }
     let app = Rc::new(RefCell::new(app::App::new(lab, renderer)?));
+    // `?draw-every=6` draws the view every sixth animation frame (10 a second): for the tests that do
+    // not look at it, whose software-rendered frames otherwise took both cores of a small machine.
+    if let Some(n) = query_param("draw-every").and_then(|v| v.parse::<u32>().ok()).filter(|n| *n >= 1) {
+        app.borrow_mut().draw_every = n;
+    }
     wiring::wire(&app)?;
     {
         let mut a = app.borrow_mut();

@@ -84,6 +84,10 @@ pub struct App {
     pub learn_flow: Option<LearnFlow>,
     /// The Rig tab: the real rig over Web Serial.
     pub rig: crate::rig_panel::RigPanel,
+    /// Draw the view every this many animation frames (1: every frame; the page's `draw-every` query
+    /// parameter). The lab steps and handles its workers every frame regardless.
+    pub draw_every: u32,
+    frames_since_draw: u32,
     last_frame_ms: Option<f64>,
     frame_ms: f64,
     notice_until_ms: f64,
@@ -125,6 +129,8 @@ impl App {
             capture_png: false,
             learn_flow: None,
             rig: Default::default(),
+            draw_every: 1,
+            frames_since_draw: 0,
             last_frame_ms: None,
             frame_ms: 0.0,
             notice_until_ms: 0.0,
@@ -149,7 +155,11 @@ impl App {
         }
         self.record_chunk();
         self.handle_workers();
-        self.draw();
+        self.frames_since_draw += 1;
+        if self.capture_png || self.frames_since_draw >= self.draw_every {
+            self.frames_since_draw = 0;
+            self.draw();
+        }
         self.publish(now_ms() - work_start);
         self.adapt_resolution();
         self.expire_notice();
