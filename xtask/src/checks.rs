@@ -589,6 +589,21 @@ mod tests {
     }
 
     #[test]
+    fn the_rig_browser_tests_wait_for_every_step_outside_the_browser_lane() {
+        // EVERY_OTHER_STEP is written out (a `&'static` list): a step added without it would run beside
+        // the Rig tab's real-time browser tests.
+        let mut outside: Vec<&str> = STEPS.iter().filter(|s| s.lane != BROWSER_LANE).map(|s| s.name).collect();
+        let mut listed: Vec<&str> = EVERY_OTHER_STEP.to_vec();
+        let trivial = ["fmt", "core-deps", "layers"]; // done before `build` starts, in the same lane
+        outside.retain(|n| !trivial.contains(n));
+        outside.sort_unstable();
+        listed.sort_unstable();
+        assert_eq!(outside, listed);
+        let rig = STEPS.iter().find(|s| s.name == "e2e-rig").unwrap();
+        assert_eq!(rig.after, EVERY_OTHER_STEP);
+    }
+
+    #[test]
     fn the_doc_flags_fail_a_planted_broken_link() {
         let probe = tools::workspace_root().join("target/xtask-doc-probe-test");
         planted_broken_link_fails(Command::new(env!("CARGO")), &probe).unwrap();
