@@ -104,14 +104,15 @@ export function inspectReach() {
   return { problems, controls: controls.length };
 }
 
-// In the page: sample the pendulum tip every frame; classify hanging / mid-swing / upright.
+// In the page: sample the pendulum tip every animation frame (the last drawn frame's: its place and
+// the pendulum's angle in it); classify hanging / mid-swing / upright.
 function watchTip() {
   window.__tip = { outside: [], seen: { hanging: 0, mid: 0, upright: 0 }, n: 0, worst: 1e9 };
   const tick = () => {
     const d = document.body.dataset;
     if (d.tip) {
-      const [x, y, w, h] = d.tip.split(',').map(Number);
-      const a = Number(d.alpha); const wrapped = Math.abs(Math.atan2(Math.sin(a), Math.cos(a)));
+      const [x, y, w, h, a] = d.tip.split(',').map(Number);
+      const wrapped = Math.abs(Math.atan2(Math.sin(a), Math.cos(a)));
       const T = window.__tip; T.n++;
       const margin = Math.min(x, y, w - x, h - y);
       T.worst = Math.min(T.worst, margin);
@@ -145,7 +146,9 @@ export function layoutTests({ browser, server, outDir, dist }) {
       const report = [];
       for (const [width, height] of VIEWPORTS) {
         for (const system of ['furuta', 'cartpole']) {
-          const { page, problems } = await openLab(browser, `${server.url}#system=${system}`, { width, height });
+          // The view drawn every sixth frame (at full scale: the screenshots show it); the layout is
+          // the page's, whatever the view draws (BENCHMARKS.md: the sweeps' CPU).
+          const { page, problems } = await openLab(browser, `${server.url}?draw-every=6#system=${system}`, { width, height });
           await waitSimTime(page, 1.5);
           await page.screenshot({ path: path.join(outDir, `layout-${system}-${width}x${height}.png`) });
           const all = [];
@@ -172,7 +175,9 @@ export function layoutTests({ browser, server, outDir, dist }) {
       const report = [];
       for (const [width, height] of VIEWPORTS) {
         for (const system of ['furuta', 'cartpole']) {
-          const { page, problems } = await openLab(browser, `${server.url}#system=${system}`, { width, height });
+          // The camera's framing is a function of the view's aspect and the system, not of the
+          // frame rate or the scene's resolution: a third of the frames drawn, at a quarter scale.
+          const { page, problems } = await openLab(browser, `${server.url}?render-scale=0.25&draw-every=3#system=${system}`, { width, height });
           await page.evaluate(watchTip);
           await page.click('#reset');
           await page.waitForFunction(() => window.__tip.seen.upright > 30 && window.__tip.seen.mid >= 2 && window.__tip.seen.hanging >= 2, null, { timeout: 60_000 })

@@ -69,8 +69,11 @@ export function rigTests({ browser, server, outDir, labNative, tmp }) {
   const ensureRelay = async () => {
     if (!relay) {
       relay = await startRelay();
-      // This shared 2-core machine: the link's state timeout raised to 1 s (the CLI's tests use 300 ms).
-      pageUrl = `${server.url}?rig-relay=${encodeURIComponent(relay.url)}&rig-state-timeout-ms=1000&render-scale=0.25&draw-every=6`;
+      // This shared 2-core machine: the link's state timeout raised to 1 s (the CLI's tests use 300 ms);
+      // the view (not looked at here) at a quarter scale, drawn every 30th frame: the Rig tab's tests
+      // took 208 s of CPU drawing every sixth, 139 s so, and the bridge missed fewer commands
+      // (BENCHMARKS.md, "The test suite on a fresh clone").
+      pageUrl = `${server.url}?rig-relay=${encodeURIComponent(relay.url)}&rig-state-timeout-ms=1000&render-scale=0.25&draw-every=30`;
     }
   };
   const emulate = async (name, args) => {

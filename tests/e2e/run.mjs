@@ -34,10 +34,12 @@ if (!fs.existsSync(path.join(dist, 'index.html'))) {
 const server = await serveStatic(dist);
 const { browser, cleanup } = await launchChromium();
 const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
-// The page at a fixed quarter render scale, for the tests that do not look at the 3D view: software
-// WebGL at full scale cost a core of this 2-core machine per open page (BENCHMARKS.md, "The test
-// suite on a fresh clone"); the tests of the picture itself open it at the page's own scale.
-const lite = (hash = '') => `${server.url}?render-scale=0.25&draw-every=6${hash}`;
+// The page at a fixed quarter render scale, drawn every 30th animation frame (twice a second; the lab
+// steps and handles its workers every frame), for the tests that do not look at the 3D view: software
+// WebGL at full scale cost a core of this 2-core machine per open page, and every sixth frame still
+// 143 s of CPU for these tests against 106 s (BENCHMARKS.md, "The test suite on a fresh clone"); the
+// tests of the picture itself open it at the page's own scale.
+const lite = (hash = '') => `${server.url}?render-scale=0.25&draw-every=30${hash}`;
 
 // Wait until the pendulum has been balanced (|α| < 0.2 rad, balance mode) for `seconds` of simulated time.
 async function waitBalanced(page, seconds, timeout) {

@@ -51,10 +51,10 @@ const NATIVE: &str = "native";
 const BROWSER_LANE: &str = "browser";
 /// Every step but the browsers' ([`BROWSER_LANE`]): the Rig tab's tests run on a quiet machine.
 const EVERY_OTHER_STEP: &[&str] =
-    &["build", "web-build", "test", "test-rig", "clippy", "doc", "clippy-wasm", "doc-wasm", "wasm-test", "firmware"];
+    &["build", "web-build", "test", "test-rig", "doc", "clippy-wasm", "doc-wasm", "wasm-test", "firmware"];
 /// [`AFTER_THE_FOREGROUND_BUILDS`] and lab-native's real-time rig tests: one real-time test at a time
 /// (the HIL tests run `cargo build`, which waits for the native target directory's lock, so they are
-/// in the native lane, before clippy and doc).
+/// in the native lane, before doc).
 const AFTER_THE_NATIVE_RIG_TESTS: &[&str] = &["build", "web-build", "test", "test-rig"];
 /// The steps at normal priority that the tests in real time (and the page's tests) wait for: the
 /// builds they use and the native tests, whose learning tests load both cores. Beside any of them,
@@ -84,7 +84,7 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "build",
-        what: "the native test binaries and lab-native (cargo test --workspace --no-run)",
+        what: "the native test binaries and lab-native, linted as they compile (cargo test --workspace --no-run through clippy-driver, -D warnings: the lints of cargo clippy --all-targets)",
         needs: &[],
         lane: NATIVE,
         after: &[],
@@ -105,14 +105,6 @@ const STEPS: &[Step] = &[
         lane: NATIVE,
         after: AFTER_THE_FOREGROUND_BUILDS,
         nice: FOREGROUND,
-    },
-    Step {
-        name: "clippy",
-        what: "clippy -D warnings, native, all targets",
-        needs: &[],
-        lane: NATIVE,
-        after: &[],
-        nice: BACKGROUND,
     },
     Step {
         name: "doc",
@@ -307,15 +299,33 @@ fn cargo(tb: &Toolbox, args: &[&str]) -> Command {
     c
 }
 
+/// A build or test command of the native lane: through clippy-driver ([`tools::with_clippy`]), as the
+/// `build` step compiled the workspace, so `test` and `test-rig` (and the HIL tests' own `cargo build`
+/// of the test double, which inherits the environment) reuse its artefacts instead of compiling the
+/// workspace's crates again.
+fn native(mut c: Command) -> Command {
+    tools::with_clippy(&mut c);
+    c
+}
+
 /// A command of the web lane: cargo's target directory is [`WEB_TARGET_DIR`].
 fn web(mut c: Command) -> Command {
     c.env("CARGO_TARGET_DIR", tools::workspace_root().join(WEB_TARGET_DIR)).current_dir(tools::workspace_root());
     c
 }
 
-/// A command of the wasm-test lane: cargo's target directory is [`WASM_TEST_TARGET_DIR`].
+/// A command of the wasm-test lane: cargo's target directory is [`WASM_TEST_TARGET_DIR`], and the
+/// workspace's own crates (lab-core, its tests, lab-testkit, lab-web-view) are compiled at
+/// `opt-level = 1` without debug info — the dependencies keep the dev profile's `opt-level = 2`. The
+/// wasm tests check results, not speed (they ran in 16 s either way), and a result that changed
+/// with the optimisation level would fail their goldens; the build took 111 s of CPU so against
+/// 145 s with the dev profile's settings (issue 16 item 7; BENCHMARKS.md). A panic still names its
+/// file and line (those are data in the module, not debug info).
 fn wasm_test(mut c: Command) -> Command {
-    c.env("CARGO_TARGET_DIR", tools::workspace_root().join(WASM_TEST_TARGET_DIR)).current_dir(tools::workspace_root());
+    c.env("CARGO_TARGET_DIR", tools::workspace_root().join(WASM_TEST_TARGET_DIR))
+        .env("CARGO_PROFILE_DEV_OPT_LEVEL", "1")
+        .env("CARGO_PROFILE_DEV_DEBUG", "false")
+        .current_dir(tools::workspace_root());
     c
 }
 
@@ -335,7 +345,6 @@ const RIG_TESTS: &str = "binary_id(lab-native::rig)";
 fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
     match name {
         "fmt" => out.run(cargo(tb, &["fmt", "--all", "--", "--check"])),
-        "clippy" => out.run(cargo(tb, &["clippy", "--workspace", "--all-targets", "--locked", "--", "-D", "warnings"])),
         "clippy-wasm" => out.run(web(cargo(
             tb,
             &[
@@ -364,27 +373,37 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         "doc" => doc(tb, out),
         "doc-wasm" => doc_wasm(tb, out),
         "firmware" => crate::firmware::lint_and_build(tb, out).map(|_| ()),
-        "build" => out.run(cargo(tb, &["test", "--workspace", "--no-run", "--locked"])),
+        // clippy's lints in the test build itself (the native `clippy` step compiled every dependency
+        // once more in check mode: 81 s of CPU, BENCHMARKS.md). `cargo test` builds every target
+        // `cargo clippy --all-targets` lints but benches, and the workspace has none (`--all-targets`
+        // here made nextest compile the cdylib crates once more).
+        "build" => {
+            out.line("    clippy -D warnings through RUSTC_WORKSPACE_WRAPPER=clippy-driver in the test build:");
+            out.run(native(cargo(tb, &["test", "--workspace", "--no-run", "--locked"])))
+        }
         "test" => {
             if has_nextest(tb) {
                 // Every test of every binary in one queue over both cores (`cargo test` runs the
                 // binaries one after another, so one long test held a core idle), but lab-native's
                 // real-time rig tests (step `test-rig`); doc tests apart.
-                out.run(cargo(
+                out.run(native(cargo(
                     tb,
                     &["nextest", "run", "--workspace", "--locked", "--no-fail-fast", "-E", &format!("not {RIG_TESTS}")],
-                ))?;
-                out.run(cargo(tb, &["test", "--workspace", "--doc", "--locked"]))
+                )))?;
+                out.run(native(cargo(tb, &["test", "--workspace", "--doc", "--locked"])))
             } else {
                 out.line("    (no cargo-nextest here: cargo test, one test binary after another, the rig's too)");
-                out.run(cargo(tb, &["test", "--workspace", "--locked"]))
+                out.run(native(cargo(tb, &["test", "--workspace", "--locked"])))
             }
         }
         // lab-native's real-time rig tests alone, one at a time (`.config/nextest.toml`), as `cargo
         // test` runs them: beside the learning tests they missed their 20 ms deadlines.
         "test-rig" => {
             if has_nextest(tb) {
-                out.run(cargo(tb, &["nextest", "run", "--workspace", "--locked", "--no-fail-fast", "-E", RIG_TESTS]))
+                out.run(native(cargo(
+                    tb,
+                    &["nextest", "run", "--workspace", "--locked", "--no-fail-fast", "-E", RIG_TESTS],
+                )))
             } else {
                 out.line("    (no cargo-nextest here: the `test` step ran them with the rest)");
                 Ok(())

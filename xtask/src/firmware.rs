@@ -23,15 +23,7 @@ pub fn lint_and_build(tb: &Toolbox, out: &Out) -> Result<PathBuf, String> {
     fmt.args(["fmt", "--check"]).current_dir(&dir);
     out.run(fmt)?;
     out.line("    clippy -D warnings through RUSTC_WORKSPACE_WRAPPER=clippy-driver in the release build:");
-    build_with(tb, out, with_clippy)
-}
-
-/// Make `cargo` compile its workspace members through `clippy-driver` with `-D warnings` (how
-/// `cargo clippy -- -D warnings` passes its arguments to the driver), in a real build.
-pub fn with_clippy(cargo: &mut std::process::Command) {
-    cargo
-        .env("RUSTC_WORKSPACE_WRAPPER", "clippy-driver")
-        .env("CLIPPY_ARGS", "-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__");
+    build_with(tb, out, tools::with_clippy)
 }
 
 /// Build the firmware and write its UF2; returns the UF2's path.
@@ -92,7 +84,7 @@ mod tests {
             .unwrap();
             let mut c = std::process::Command::new(env!("CARGO"));
             c.args(["build", "--offline", "--quiet"]).current_dir(&probe).env("CARGO_TARGET_DIR", probe.join("target"));
-            with_clippy(&mut c);
+            tools::with_clippy(&mut c);
             c.output().unwrap()
         };
         let bad = build("v.len() == 0");

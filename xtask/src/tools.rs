@@ -43,6 +43,17 @@ impl Need {
     }
 }
 
+/// Make `cargo` compile its workspace members through `clippy-driver` with `-D warnings` (how
+/// `cargo clippy -- -D warnings` passes its arguments to the driver), in a real build: the build
+/// lints what it compiles, so the dependencies are not compiled once more in check mode for `cargo
+/// clippy` (issue 16, item 7). Cargo counts the wrapper in its fingerprints: every later cargo command
+/// that should reuse the build must go through here too.
+pub fn with_clippy(cargo: &mut Command) {
+    cargo
+        .env("RUSTC_WORKSPACE_WRAPPER", "clippy-driver")
+        .env("CLIPPY_ARGS", "-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__");
+}
+
 /// The workspace root (the parent of this crate's directory).
 pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives in the workspace").to_path_buf()

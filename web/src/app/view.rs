@@ -62,10 +62,12 @@ impl App {
         let (cw, ch) = self.renderer.size_px();
         let plot_clip = Rect { x: 0.0, y: below_view, w: cw as f32, h: (ch as f32 - below_view).max(0.0) };
         self.renderer.draw(&mesh, self.camera.clip_from_world(aspect), view, &self.plots.mesh, plot_clip);
-        // Where the pendulum's free end is on screen (CSS px in the view), for the tests.
+        // Where the pendulum's free end is on screen (CSS px in the view) and the pendulum's angle in
+        // the frame drawn, for the tests (with `?draw-every=N` the page's `alpha` moves on between
+        // drawn frames; this pair stays the drawn frame's).
         let (vw, vh) = (view.w / dpr, view.h / dpr);
         if let Some(p) = self.camera.project(self.geometry.pendulum_segment(q).1, vw, vh) {
-            set_data("tip", &format!("{:.1},{:.1},{:.1},{:.1}", p[0], p[1], vw, vh));
+            set_data("tip", &format!("{:.1},{:.1},{:.1},{:.1},{:.5}", p[0], p[1], vw, vh, q[1]));
         }
         set_data("cameraDistance", &format!("{:.4}", self.camera.distance_m));
         set_data("cameraUser", if self.camera_user { "1" } else { "0" });
