@@ -124,7 +124,7 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "clippy-wasm",
-        what: "clippy -D warnings for wasm32 (lab-core, lab-web, lab-web-view, lab-web-rig, lab-wasm-bench)",
+        what: "clippy -D warnings for wasm32: the page, its workers and lab-wasm-bench, all targets, and the workspace's crates they use (lab-core, lab-web-view, the worker protocol)",
         needs: &[Need::WasmTarget],
         lane: WEB,
         after: &[],
@@ -140,7 +140,7 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "wasm-test",
-        what: "wasm-pack test --node: lab-core for wasm32 without std (--no-default-features --features libm: the no-std proof) and its tests, then web/view (the page's view geometry, without wgpu)",
+        what: "wasm-pack test --node: lab-core for wasm32 without std (--no-default-features --features libm: the no-std proof) and its tests, then web/view (the page's view geometry, without wgpu); built through clippy-driver, -D warnings",
         needs: &[Need::WasmTarget, Need::WasmBindgen, Need::WasmPack],
         lane: WASM_TEST,
         after: &[],
@@ -321,7 +321,11 @@ fn web(mut c: Command) -> Command {
 /// with the optimisation level would fail their goldens; the build took 111 s of CPU so against
 /// 145 s with the dev profile's settings (issue 16 item 7; BENCHMARKS.md). A panic still names its
 /// file and line (those are data in the module, not debug info).
+///
+/// Its builds go through clippy-driver ([`tools::with_clippy`]): they lint lab-core's and
+/// lab-web-view's test targets for wasm32 (the `clippy-wasm` step lints the page's crates).
 fn wasm_test(mut c: Command) -> Command {
+    tools::with_clippy(&mut c);
     c.env("CARGO_TARGET_DIR", tools::workspace_root().join(WASM_TEST_TARGET_DIR))
         .env("CARGO_PROFILE_DEV_OPT_LEVEL", "1")
         .env("CARGO_PROFILE_DEV_DEBUG", "false")
@@ -345,16 +349,19 @@ const RIG_TESTS: &str = "binary_id(lab-native::rig)";
 fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
     match name {
         "fmt" => out.run(cargo(tb, &["fmt", "--all", "--", "--check"])),
+        // The page's crates and everything of the workspace they depend on (cargo clippy lints the
+        // workspace's crates it compiles as dependencies too: lab-core, lab-web-view and the worker
+        // protocol, in the features the page builds them with). lab-core's and lab-web-view's own
+        // test targets for wasm32 are linted where they are compiled, in the wasm tests' builds
+        // (`wasm-test`): checking them here once more cost ≈ 25 s of CPU.
         "clippy-wasm" => out.run(web(cargo(
             tb,
             &[
                 "clippy",
                 "-p",
-                "lab-core",
-                "-p",
                 "lab-web",
                 "-p",
-                "lab-web-view",
+                "lab-web-worker",
                 "-p",
                 "lab-web-rig",
                 "-p",
@@ -417,6 +424,7 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         // (thumbv6m, the RP2040) is the `firmware` step's proof: the bridge firmware depends on
         // lab-core with the same `default-features = false, features = ["libm"]`.
         "wasm-test" => {
+            out.line("    clippy -D warnings through RUSTC_WORKSPACE_WRAPPER=clippy-driver in the wasm test builds (lab-core without std and its tests, lab-testkit, lab-web-view and its tests, for wasm32):");
             let mut core = tb.command("wasm-pack");
             core.args(["test", "--node", "core", "--no-default-features", "--features", "libm"]);
             out.run(wasm_test(core))?;
