@@ -1,6 +1,6 @@
 //! `cargo xtask test`: every check of the project, in the order CI runs them.
 
-use crate::schedule::{self, Out};
+use crate::schedule::{self, Out, Priority};
 use crate::tools::{self, Need, Toolbox};
 use std::process::Command;
 use std::time::Instant;
@@ -20,17 +20,17 @@ struct Step {
     /// Steps of other lanes it needs (the browser tests need the page and `lab-native`).
     after: &'static [&'static str],
     /// Its CPU priority ([`FOREGROUND`], [`BROWSER`] or [`BACKGROUND`]).
-    nice: u8,
+    priority: Priority,
 }
 
 /// Normal priority: the builds the tests wait for, the native tests, and the tests in real time.
-const FOREGROUND: u8 = 0;
+const FOREGROUND: Priority = Priority::Nice(0);
 /// The page's browser tests: they check behaviour, not timing, and run beside what is left of the
-/// background builds, with ≈ 7× their share of the cores (weights 110 against 15 in the kernel's
-/// scheduler).
-const BROWSER: u8 = 10;
-/// Lints, docs, the wasm tests and the firmware: the lowest priority, filling what the others leave idle.
-const BACKGROUND: u8 = 19;
+/// background builds, which take only what they leave.
+const BROWSER: Priority = Priority::Nice(10);
+/// Lints, docs, the wasm tests and the firmware: `SCHED_IDLE`, filling what the others leave idle —
+/// the Rig tab's browser tests in real time included, which leave a core idle most of the time.
+const BACKGROUND: Priority = Priority::Idle;
 
 /// The web lane's cargo target directory (relative to the workspace root): its wasm32 builds run at
 /// the same time as the native lane's, and cargo locks a target directory for one build at a time.
@@ -41,17 +41,14 @@ pub const WEB_TARGET_DIR: &str = "target/web-lane";
 pub const WASM_TEST_TARGET_DIR: &str = "target/wasm-test-lane";
 
 const NATIVE: &str = "native";
-/// The browsers' lane, one Chromium at a time: the page's tests (niced) once lab-native's real-time
-/// rig tests (`test-rig`, native lane) are done, beside the background builds; then the Rig tab's
-/// tests, in real time at normal priority, once every other step has passed. Beside the page's tests
-/// in a second Chromium, even niced, the Rig tab's path through the test relay lost nearly every
-/// command (run 11 in BENCHMARKS.md); beside niced builds it once stopped on its own (run 13); alone
-/// it holds. lab-native's rig tests failed once beside the page's browser (run 12) and held beside
-/// niced builds.
+/// The browsers' lane, one Chromium at a time: once lab-native's real-time rig tests (`test-rig`,
+/// native lane) are done, the Rig tab's tests, in real time at normal priority, beside nothing but
+/// the background builds (`SCHED_IDLE`); then the page's tests (niced), beside what is left of them.
+/// Beside the page's tests in a second Chromium, even niced, the Rig tab's path through the test
+/// relay lost nearly every command (run 11 in BENCHMARKS.md); beside builds at `nice -n 19` it once
+/// stopped on its own (run 13). lab-native's rig tests failed once beside the page's browser (run 12)
+/// and held beside niced builds.
 const BROWSER_LANE: &str = "browser";
-/// Every step but the browsers' ([`BROWSER_LANE`]): the Rig tab's tests run on a quiet machine.
-const EVERY_OTHER_STEP: &[&str] =
-    &["build", "web-build", "test", "test-rig", "doc", "clippy-wasm", "doc-wasm", "wasm-test", "firmware"];
 /// [`AFTER_THE_FOREGROUND_BUILDS`] and lab-native's real-time rig tests: one real-time test at a time
 /// (the HIL tests run `cargo build`, which waits for the native target directory's lock, so they are
 /// in the native lane, before doc).
@@ -64,14 +61,14 @@ const WEB: &str = "web";
 const WASM_TEST: &str = "wasm-test";
 
 const STEPS: &[Step] = &[
-    Step { name: "fmt", what: "cargo fmt --check", needs: &[], lane: NATIVE, after: &[], nice: FOREGROUND },
+    Step { name: "fmt", what: "cargo fmt --check", needs: &[], lane: NATIVE, after: &[], priority: FOREGROUND },
     Step {
         name: "core-deps",
         what: "lab-core's dependency tree has no web-sys/js-sys/wasm-bindgen/wgpu/serialport",
         needs: &[],
         lane: NATIVE,
         after: &[],
-        nice: FOREGROUND,
+        priority: FOREGROUND,
     },
     Step {
         name: "layers",
@@ -80,7 +77,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        nice: FOREGROUND,
+        priority: FOREGROUND,
     },
     Step {
         name: "build",
@@ -88,7 +85,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        nice: FOREGROUND,
+        priority: FOREGROUND,
     },
     Step {
         name: "test",
@@ -96,7 +93,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        nice: FOREGROUND,
+        priority: FOREGROUND,
     },
     Step {
         name: "test-rig",
@@ -104,7 +101,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: AFTER_THE_FOREGROUND_BUILDS,
-        nice: FOREGROUND,
+        priority: FOREGROUND,
     },
     Step {
         name: "doc",
@@ -112,7 +109,7 @@ const STEPS: &[Step] = &[
         needs: &[],
         lane: NATIVE,
         after: &[],
-        nice: BACKGROUND,
+        priority: BACKGROUND,
     },
     Step {
         name: "web-build",
@@ -120,7 +117,7 @@ const STEPS: &[Step] = &[
         needs: &[Need::WasmTarget, Need::WasmBindgen, Need::Trunk],
         lane: WEB,
         after: &[],
-        nice: FOREGROUND,
+        priority: FOREGROUND,
     },
     Step {
         name: "clippy-wasm",
@@ -128,7 +125,7 @@ const STEPS: &[Step] = &[
         needs: &[Need::WasmTarget],
         lane: WEB,
         after: &[],
-        nice: BACKGROUND,
+        priority: BACKGROUND,
     },
     Step {
         name: "doc-wasm",
@@ -136,7 +133,7 @@ const STEPS: &[Step] = &[
         needs: &[Need::WasmTarget],
         lane: WEB,
         after: &[],
-        nice: BACKGROUND,
+        priority: BACKGROUND,
     },
     Step {
         name: "wasm-test",
@@ -144,7 +141,7 @@ const STEPS: &[Step] = &[
         needs: &[Need::WasmTarget, Need::WasmBindgen, Need::WasmPack],
         lane: WASM_TEST,
         after: &[],
-        nice: BACKGROUND,
+        priority: BACKGROUND,
     },
     Step {
         name: "firmware",
@@ -152,7 +149,15 @@ const STEPS: &[Step] = &[
         needs: &[Need::FirmwareTarget],
         lane: "firmware",
         after: &[],
-        nice: BACKGROUND,
+        priority: BACKGROUND,
+    },
+    Step {
+        name: "e2e-rig",
+        what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
+        needs: &[Need::Node, Need::Chromium, Need::Playwright],
+        lane: BROWSER_LANE,
+        after: AFTER_THE_NATIVE_RIG_TESTS,
+        priority: FOREGROUND,
     },
     Step {
         name: "e2e",
@@ -160,15 +165,7 @@ const STEPS: &[Step] = &[
         needs: &[Need::Node, Need::Chromium, Need::Playwright],
         lane: BROWSER_LANE,
         after: AFTER_THE_NATIVE_RIG_TESTS,
-        nice: BROWSER,
-    },
-    Step {
-        name: "e2e-rig",
-        what: "browser end-to-end tests of the Rig tab against the emulated rig, in real time",
-        needs: &[Need::Node, Need::Chromium, Need::Playwright],
-        lane: BROWSER_LANE,
-        after: EVERY_OTHER_STEP,
-        nice: FOREGROUND,
+        priority: BROWSER,
     },
 ];
 
@@ -228,7 +225,7 @@ pub fn run(args: &[String]) -> Result<(), String> {
 
     let jobs: Vec<schedule::Job> = selected
         .iter()
-        .map(|s| schedule::Job { name: s.name, what: s.what, lane: s.lane, after: s.after, nice: s.nice })
+        .map(|s| schedule::Job { name: s.name, what: s.what, lane: s.lane, after: s.after, priority: s.priority })
         .collect();
     let run_one = |name: &str, out: &Out| run_step(&tb, name, out);
     let (timings, result) = if one_at_a_time || jobs.len() == 1 {
@@ -439,8 +436,8 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         }
         "e2e" | "e2e-rig" => {
             let root = tools::workspace_root();
-            // One browser at a time: the page's (niced), then the rig's at normal priority on a quiet
-            // machine ([`BROWSER_LANE`]; BENCHMARKS.md, "The test suite on a fresh clone").
+            // One browser at a time: the rig's at normal priority beside the background builds only,
+            // then the page's (niced) ([`BROWSER_LANE`]; BENCHMARKS.md, "The test suite on a fresh clone").
             let (group, dir) = if name == "e2e" { ("page,layout", "target/e2e") } else { ("rig", "target/e2e-rig") };
             let mut c = tb.command("node");
             c.arg(root.join("tests/e2e/run.mjs"))
@@ -616,18 +613,29 @@ mod tests {
     }
 
     #[test]
-    fn the_rig_browser_tests_wait_for_every_step_outside_the_browser_lane() {
-        // EVERY_OTHER_STEP is written out (a `&'static` list): a step added without it would run beside
-        // the Rig tab's real-time browser tests.
-        let mut outside: Vec<&str> = STEPS.iter().filter(|s| s.lane != BROWSER_LANE).map(|s| s.name).collect();
-        let mut listed: Vec<&str> = EVERY_OTHER_STEP.to_vec();
+    fn beside_the_tests_in_real_time_only_background_steps_run() {
+        // The Rig tab's browser tests and lab-native's rig tests run in real time: every step that can
+        // run beside them must be SCHED_IDLE background work. `after` lists are written out by hand,
+        // so a new step at another priority, or without the wait, would fail here.
         let trivial = ["fmt", "core-deps", "layers"]; // done before `build` starts, in the same lane
-        outside.retain(|n| !trivial.contains(n));
-        outside.sort_unstable();
-        listed.sort_unstable();
-        assert_eq!(outside, listed);
-        let rig = STEPS.iter().find(|s| s.name == "e2e-rig").unwrap();
-        assert_eq!(rig.after, EVERY_OTHER_STEP);
+        for rt in ["test-rig", "e2e-rig"] {
+            let step = STEPS.iter().find(|s| s.name == rt).unwrap();
+            for other in STEPS.iter().filter(|s| s.name != rt && !trivial.contains(&s.name)) {
+                let before = step.after.contains(&other.name);
+                let after = other.after.contains(&rt);
+                let in_order_in_its_lane = other.lane == step.lane; // a lane runs one step at a time
+                assert!(
+                    before || after || in_order_in_its_lane || other.priority == BACKGROUND,
+                    "`{}` ({:?}) could run beside `{rt}`",
+                    other.name,
+                    other.priority
+                );
+            }
+        }
+        // The browser lane runs the Rig tab's tests before the page's (a second browser beside them
+        // lost the rig's commands, run 11).
+        let order: Vec<&str> = STEPS.iter().filter(|s| s.lane == BROWSER_LANE).map(|s| s.name).collect();
+        assert_eq!(order, ["e2e-rig", "e2e"]);
     }
 
     #[test]

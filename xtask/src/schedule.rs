@@ -8,9 +8,10 @@
 //! `target/xtask-test/<step>.log`, which is printed whole when the step ends, so the logs of steps
 //! running at the same time never interleave.
 //!
-//! Each step runs at its own niceness ([`Job::nice`]): background work (lints, docs, the wasm tests,
-//! the firmware) at the lowest CPU priority fills the time the other steps leave idle, so the builds
-//! the tests wait for and the tests that run in real time get the cores when they need them.
+//! Each step runs at its own CPU priority ([`Job::priority`]): background work (lints, docs, the wasm
+//! tests, the firmware) under Linux's `SCHED_IDLE` policy fills the time the other steps leave idle,
+//! so the builds the tests wait for and the tests that run in real time get the cores when they need
+//! them.
 
 use std::fs::File;
 use std::io::Write;
@@ -97,8 +98,8 @@ enum Sink {
 pub struct Out {
     sink: Sink,
     control: Arc<Control>,
-    /// The niceness its commands run at (0: normal priority).
-    nice: u8,
+    /// The priority its commands run at.
+    priority: Priority,
     /// CPU seconds used so far by the commands this step ran ([`wait_with_cpu`]).
     cpu_secs: Mutex<f64>,
 }
@@ -106,12 +107,17 @@ pub struct Out {
 impl Out {
     /// Live output on the terminal, normal priority.
     pub fn terminal() -> Self {
-        Self { sink: Sink::Terminal, control: Arc::new(Control::default()), nice: 0, cpu_secs: Mutex::new(0.0) }
+        Self {
+            sink: Sink::Terminal,
+            control: Arc::new(Control::default()),
+            priority: Priority::Nice(0),
+            cpu_secs: Mutex::new(0.0),
+        }
     }
 
-    fn to_file(path: &Path, control: Arc<Control>, nice: u8) -> Result<Self, String> {
+    fn to_file(path: &Path, control: Arc<Control>, priority: Priority) -> Result<Self, String> {
         let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Ok(Self { sink: Sink::File(Mutex::new(file)), control, nice, cpu_secs: Mutex::new(0.0) })
+        Ok(Self { sink: Sink::File(Mutex::new(file)), control, priority, cpu_secs: Mutex::new(0.0) })
     }
 
     /// One line of the step's own output.
@@ -155,7 +161,11 @@ impl Out {
             return Err("cancelled: another step failed".into());
         }
         let shown = shown(&cmd);
-        let mut cmd = if self.nice > 0 { niced(&cmd, self.nice) } else { cmd };
+        let mut cmd = match self.priority {
+            Priority::Nice(0) => cmd,
+            Priority::Nice(n) => niced(&cmd, n),
+            Priority::Idle => idle(cmd),
+        };
         if let Sink::File(f) = &self.sink {
             let f = f.lock().map_err(|_| "log file lock poisoned".to_string())?;
             let out = f.try_clone().map_err(|e| format!("log file: {e}"))?;
@@ -186,6 +196,35 @@ fn niced(cmd: &Command, nice: u8) -> Command {
     c
 }
 
+/// `cmd` under the `SCHED_IDLE` policy (Linux; its children inherit it): it runs only on a core that
+/// no task of normal policy wants, and a task that wakes up takes the core from it — where `nice -n 19`
+/// still gave it a share and a slice (beside builds at nice 19 the Rig tab's real-time browser tests
+/// once failed, run 13 in BENCHMARKS.md). Elsewhere, `nice -n 19`.
+fn idle(cmd: Command) -> Command {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        let mut cmd = cmd;
+        // SAFETY: between fork and exec the closure only calls sched_setscheduler(2), which is
+        // async-signal-safe, on the child itself (pid 0), with a valid parameter block.
+        unsafe {
+            cmd.pre_exec(|| {
+                let param = libc::sched_param { sched_priority: 0 };
+                if libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) == 0 {
+                    Ok(())
+                } else {
+                    Err(std::io::Error::last_os_error())
+                }
+            });
+        }
+        cmd
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        niced(&cmd, 19)
+    }
+}
+
 /// A command as a shell line, for the log.
 pub fn shown(cmd: &Command) -> String {
     std::iter::once(cmd.get_program())
@@ -205,8 +244,17 @@ pub struct Job {
     pub lane: &'static str,
     /// Steps (of other lanes) that must have passed first, where they are part of the run.
     pub after: &'static [&'static str],
-    /// The niceness its commands run at: 0 for normal priority, up to 19 for background work.
-    pub nice: u8,
+    /// The priority its commands run at.
+    pub priority: Priority,
+}
+
+/// A step's CPU priority.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Priority {
+    /// `nice -n N` (0: normal priority).
+    Nice(u8),
+    /// Background: Linux's `SCHED_IDLE` policy ([`idle`]).
+    Idle,
 }
 
 /// A finished step: its name, wall seconds, CPU seconds (its commands', descendants included), passed.
@@ -261,7 +309,7 @@ pub fn lanes(
                     }
                     let job = &jobs[i];
                     let log = logs.join(format!("{}.log", job.name));
-                    let out = match Out::to_file(&log, control.clone(), job.nice) {
+                    let out = match Out::to_file(&log, control.clone(), job.priority) {
                         Ok(o) => o,
                         Err(e) => {
                             failure = Some(e);
@@ -366,7 +414,24 @@ mod tests {
     use super::*;
 
     fn job(name: &'static str, lane: &'static str, after: &'static [&'static str]) -> Job {
-        Job { name, what: "", lane, after, nice: 0 }
+        Job { name, what: "", lane, after, priority: Priority::Nice(0) }
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn background_commands_and_their_children_run_under_sched_idle() {
+        // Field 41 of /proc/<pid>/stat is the scheduling policy (SCHED_IDLE = 5); `cut` is a child of
+        // the shell that `idle` started, so this also shows the policy is inherited.
+        let out = idle({
+            let mut c = Command::new("sh");
+            c.args(["-c", "cut -d' ' -f41 /proc/self/stat"]);
+            c
+        })
+        .output()
+        .expect("sh runs");
+        assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), libc::SCHED_IDLE.to_string());
+        let normal = Command::new("sh").args(["-c", "cut -d' ' -f41 /proc/self/stat"]).output().unwrap();
+        assert_eq!(String::from_utf8_lossy(&normal.stdout).trim(), libc::SCHED_OTHER.to_string());
     }
 
     #[test]
