@@ -350,7 +350,7 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         // workspace's crates it compiles as dependencies too: lab-core, lab-web-view and the worker
         // protocol, in the features the page builds them with). lab-core's and lab-web-view's own
         // test targets for wasm32 are linted where they are compiled, in the wasm tests' builds
-        // (`wasm-test`): checking them here once more cost ≈ 25 s of CPU.
+        // (`wasm-test`), not checked here a second time.
         "clippy-wasm" => out.run(web(cargo(
             tb,
             &[
