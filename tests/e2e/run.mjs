@@ -292,7 +292,7 @@ const pageTests = () => [
     assert(problems.length === 0, problems.join('\n'));
     await page.close();
   }],
-  ['the ? overlay opens from the keyboard and Escape closes it', async () => {
+  ['the ? overlay opens from the keyboard and Escape closes it, giving the focus back', async () => {
     const { page } = await openLab(browser, lite());
     await page.click('#slot-view', { position: { x: 5, y: 5 } });
     await page.keyboard.press('?');
@@ -302,6 +302,9 @@ const pageTests = () => [
     await page.keyboard.press('Escape');
     await page.waitForFunction(() => document.body.dataset.help === 'closed');
     assert(!(await page.isVisible('#help')), 'help is hidden again');
+    // The focus goes back to the view that had it, not left on the hidden close button (where Space,
+    // pressed before the browser's next rendering update, was a button's key and did not pause).
+    assert(await page.evaluate(() => document.activeElement?.id) === 'slot-view', 'the focus is back on the view');
     // Space pauses, '.' steps by one period.
     await page.keyboard.press(' ');
     await page.waitForFunction(() => document.body.dataset.running === '0');

@@ -180,12 +180,36 @@ fn wire_header(app: &Shared) -> Result<(), String> {
     Ok(())
 }
 
+thread_local! {
+    /// The element that had the focus when the help overlay opened: it gets the focus back on close.
+    static HELP_OPENER: RefCell<Option<HtmlElement>> = const { RefCell::new(None) };
+}
+
+/// Open or close the keyboard-shortcut overlay. Opening moves the focus to its close button; closing
+/// gives the focus back to the element that had it before, so the next key (Space, `.`) goes to the
+/// lab and not to a hidden button (the browser moves the focus off a hidden element only at its next
+/// rendering update).
 fn toggle_help(help: &HtmlElement, open: bool) {
+    let active = dom::document().active_element().and_then(|e| e.dyn_into::<HtmlElement>().ok());
+    let inside = |e: &HtmlElement| help.contains(Some(e));
+    if open && !help.hidden() {
+        return;
+    }
     help.set_hidden(!open);
     set_data("help", if open { "open" } else { "closed" });
     if open {
+        HELP_OPENER.with(|o| *o.borrow_mut() = active.filter(|e| !inside(e)));
         if let Ok(b) = dom::by_id::<HtmlElement>("btn-help-close") {
             let _ = b.focus();
+        }
+    } else if let Some(a) = active.filter(|e| inside(e)) {
+        match HELP_OPENER.with(|o| o.borrow_mut().take()).filter(|o| o.is_connected()) {
+            Some(opener) => {
+                let _ = opener.focus();
+            }
+            None => {
+                let _ = a.blur();
+            }
         }
     }
 }
