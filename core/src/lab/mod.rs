@@ -188,32 +188,3 @@ impl Lab {
         Ok(lab)
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::model_store::Stored;
-    use super::*;
-
-    #[test]
-    fn regression_a_model_turning_non_finite_mid_run_stops_the_run_visibly() {
-        let mut lab = Lab::new();
-        // A model that passed loading but whose terms are NaN at the states the run reaches (put in
-        // place directly: the loader's probe would refuse this one).
-        let mut bad = AnalyticModel::default_for(System::Furuta);
-        if let AnalyticModel::Furuta(m) = &mut bad {
-            m.params.pendulum_mass_kg = f64::NAN;
-        }
-        lab.learned[0].sysid = Some(Stored { model: AnyModel::Analytic(bad), file: String::new() });
-        lab.set_model(ModelKind::Sysid).unwrap();
-        lab.advance(0.05);
-        let s = lab.snapshot();
-        assert!(s.faulted && !s.running, "the run stopped on the fault");
-        let why = lab.fault().unwrap();
-        assert!(why.contains("non-finite") && why.contains("System identification"), "{why}");
-        assert_eq!(s.voltage_v, 0.0);
-        lab.set_model(ModelKind::Analytic).unwrap();
-        lab.reset().unwrap();
-        assert!(!lab.snapshot().faulted && lab.fault().is_none(), "a reset clears it");
-        assert!(lab.snapshot().running, "and runs again");
-    }
-}

@@ -93,6 +93,22 @@ impl Lab {
         Ok(kind)
     }
 
+    /// Put `model` in the `slot` for the current system *without* the loader's probe
+    /// ([`load_model_file`](crate::any_model::load_model_file)) and with no file to export: test
+    /// support, for what the lab does when a model that passed loading turns non-finite mid-run.
+    /// Everything else installs files through [`install_model_file`](Self::install_model_file).
+    #[doc(hidden)]
+    pub fn install_unprobed_model(&mut self, slot: ModelKind, model: AnyModel) -> Result<(), LabError> {
+        let stored = Some(Stored { model, file: String::new() });
+        let learned = &mut self.learned[system_index(self.setup.system)];
+        match slot {
+            ModelKind::Sysid => learned.sysid = stored,
+            ModelKind::Delan => learned.delan = stored,
+            ModelKind::Analytic => return Err(LabError::BadInput("slot: the analytic model is fixed".into())),
+        }
+        Ok(())
+    }
+
     /// The file a learned or imported model came from (for export), if it exists.
     pub fn model_file(&self, kind: ModelKind) -> Option<&str> {
         let learned = &self.learned[system_index(self.setup.system)];

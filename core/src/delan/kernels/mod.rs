@@ -432,38 +432,3 @@ pub fn gemm_reference<R: Real>(
         }
     }
 }
-
-#[cfg(all(test, target_arch = "x86_64"))]
-mod tests {
-    extern crate std;
-    use super::*;
-
-    #[test]
-    fn cpuid_detection_agrees_with_std() {
-        let want = if std::is_x86_feature_detected!("avx512f")
-            && std::is_x86_feature_detected!("avx512dq")
-            && std::is_x86_feature_detected!("avx512vl")
-            && std::is_x86_feature_detected!("avx512bw")
-        {
-            2
-        } else if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            1
-        } else {
-            0
-        };
-        assert_eq!(detected(), want);
-    }
-}
-
-#[cfg(test)]
-mod size_tests {
-    use super::*;
-
-    #[test]
-    #[should_panic(expected = "gemm: C too short")]
-    fn regression_gemm_shapes_that_overflow_usize_are_refused_not_wrapped() {
-        // (m − 1) · rsc wraps to a small number without checked arithmetic.
-        let (a, b, mut c) = ([0f32; 4], [0f32; 4], [0f32; 4]);
-        gemm(Isa::Scalar, usize::MAX / 2 + 2, 1, 1, &a, 1, 1, &b, 1, &mut c, 2, false);
-    }
-}

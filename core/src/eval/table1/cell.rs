@@ -14,7 +14,6 @@ use crate::delan::train::Trainer;
 use crate::delan::DelanModel;
 use crate::eval::trials::{feedback_settings, TrialConfig, TrialResult};
 use crate::model::LagrangianModel;
-use crate::sim::rig::RigEffects;
 use crate::sim::{PlantConfig, PlantMode};
 use crate::sysid::fit::SysidFit;
 use crate::systems::System;
@@ -79,19 +78,7 @@ pub(super) struct Cell {
 impl Cell {
     /// The cell of `system` on `plant` under `config`, at the start of its exploration.
     pub(super) fn new(config: &Table1Config, system: System, plant: PlantMode) -> Result<Self, Table1Error> {
-        let mut plant_config = PlantConfig::new(system, plant);
-        if plant == PlantMode::Rig {
-            if let Some(effects) = &config.rig_only {
-                let full = RigEffects::for_system(system);
-                plant_config.rig = RigEffects::none();
-                plant_config.rig.ripple_period = full.ripple_period;
-                for &effect in effects {
-                    plant_config.rig.set(effect, &full);
-                }
-            }
-            // Each seed is another physical unit (docs/reproduction.md, the rig protocol).
-            plant_config.rig.unit_seed = config.seed;
-        }
+        let plant_config = config.plant_config(system, plant);
         let mut gains = ControlGains::for_system(system);
         gains.balance = config.balancer.gains(system);
         gains.safety = SafetyConfig::for_model(&plant_config.model);
@@ -135,40 +122,6 @@ impl Cell {
             ModelKind::Analytic => Some(&self.plant_config.model),
             ModelKind::Sysid => self.sysid.as_ref().map(|f| &f.model as &dyn LagrangianModel<2>),
             ModelKind::Delan => self.delan.as_ref().map(|m| m as &dyn LagrangianModel<2>),
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::sim::rig::RigEffect;
-
-    /// The ablation switch: on the `rig` plant a cell with `rig_only` runs that one effect (on the
-    /// seed's unit), every other effect off; without it, the committed configuration.
-    #[test]
-    fn rig_only_switches_on_one_effect_of_the_seeds_unit() {
-        for system in [System::Furuta, System::Cartpole] {
-            let mut config = Table1Config::tiny(system, PlantMode::Rig, 7);
-            let committed = RigEffects::for_system(system);
-            let all = Cell::new(&config, system, PlantMode::Rig).unwrap();
-            assert_eq!(all.plant_config.rig, RigEffects { unit_seed: 7, ..committed });
-            assert_eq!(all.plant_config.rig.unit_seed, 7);
-            config.rig_only = Some(Vec::new());
-            let none = Cell::new(&config, system, PlantMode::Rig).unwrap();
-            assert!(RigEffect::ALL.iter().all(|&e| !none.plant_config.rig.is_on(e)), "{system:?}");
-            for effect in RigEffect::ALL {
-                config.rig_only = Some(alloc::vec![effect]);
-                let only = RigEffects { unit_seed: 7, ..RigEffects::only(system, effect) };
-                let cell = Cell::new(&config, system, PlantMode::Rig).unwrap();
-                let rig = &cell.plant_config.rig;
-                assert_eq!(*rig, only, "{effect:?}");
-                for other in RigEffect::ALL {
-                    // (The IP02's committed configuration has no unmodelled inertia: docs/rig-plant.md.)
-                    let expected = other == effect && committed.is_on(effect);
-                    assert_eq!(rig.is_on(other), expected, "{system:?}: only {effect:?}, {other:?}");
-                }
-            }
         }
     }
 }

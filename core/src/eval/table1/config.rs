@@ -7,7 +7,7 @@ use crate::collect::ExplorationConfig;
 use crate::delan::config::TrainConfig;
 use crate::eval::learning::DelanPreprocessing;
 use crate::rng::Rng;
-use crate::sim::rig::RigEffect;
+use crate::sim::rig::{RigEffect, RigEffects};
 use crate::sim::{PlantConfig, PlantMode, CONTROL_PERIOD_S};
 use crate::sysid::fit::{Derivatives, FitOptions};
 use crate::systems::System;
@@ -188,6 +188,25 @@ impl Table1Config {
             Some(d) => d * paper / ExplorationConfig::for_system(System::Furuta).duration_s,
             None => paper,
         }
+    }
+
+    /// The plant a cell of `system` on `plant` runs on: the committed configuration, except on the
+    /// `rig` plant, where each seed is another physical unit (docs/reproduction.md, the rig
+    /// protocol) and [`rig_only`](Self::rig_only) switches on only the effects it lists.
+    pub fn plant_config(&self, system: System, plant: PlantMode) -> PlantConfig {
+        let mut plant_config = PlantConfig::new(system, plant);
+        if plant == PlantMode::Rig {
+            if let Some(effects) = &self.rig_only {
+                let full = RigEffects::for_system(system);
+                plant_config.rig = RigEffects::none();
+                plant_config.rig.ripple_period = full.ripple_period;
+                for &effect in effects {
+                    plant_config.rig.set(effect, &full);
+                }
+            }
+            plant_config.rig.unit_seed = self.seed;
+        }
+        plant_config
     }
 
     /// Test trajectory duration for `system` (s).

@@ -2,18 +2,27 @@
 //! simulated plant produces the bytes, a tick at a time, and a test may drop, corrupt or hold them back
 //! or raise a device fault before they reach the host.
 
-use super::*;
-use crate::control::safety::SafetyConfig;
-use crate::control::FeedbackSettings;
-use crate::model::State;
-use crate::protocol::bridge::{Output, Readings};
-use crate::protocol::frame::features;
-use crate::protocol::{
+use core::convert::Infallible;
+use lab_core::control::explore::ExplorationSettings;
+use lab_core::control::safety::SafetyConfig;
+use lab_core::control::ControlGains;
+use lab_core::control::FeedbackSettings;
+use lab_core::dataset::Dataset;
+use lab_core::model::State;
+use lab_core::protocol::bridge::{Output, Readings};
+use lab_core::protocol::frame::features;
+use lab_core::protocol::frame::{status, DeviceKind, Frame, Info};
+use lab_core::protocol::host::{Fault, HostStop, LinkConfig};
+use lab_core::protocol::Decoder;
+use lab_core::protocol::{
     PlainDevice, Runner, RunnerEvent, RunnerHooks, DEFAULT_WATCHDOG_PERIODS, PROTOCOL_MINOR, PROTOCOL_VERSION, TICK_HZ,
 };
-use crate::sensor::Encoder;
-use crate::sim::{Plant, PlantConfig, PlantMode, CONTROL_PERIOD_S};
-use core::convert::Infallible;
+use lab_core::rig::host_step::*;
+use lab_core::rig::session::StopCause;
+use lab_core::rig::PolicyKind;
+use lab_core::sensor::Encoder;
+use lab_core::sim::{Plant, PlantConfig, PlantMode, CONTROL_PERIOD_S};
+use lab_core::systems::{AnalyticModel, System};
 
 /// Collects the bridge's replies (Info) to send back to the host.
 struct Replies(Vec<u8>);
