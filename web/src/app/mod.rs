@@ -84,8 +84,9 @@ pub struct App {
     pub learn_flow: Option<LearnFlow>,
     /// The Rig tab: the real rig over Web Serial.
     pub rig: crate::rig_panel::RigPanel,
-    /// Draw the view every this many animation frames (1: every frame; the page's `draw-every` query
-    /// parameter). The lab steps and handles its workers every frame regardless.
+    /// Draw the view and refresh the visible readouts every this many animation frames (1: every
+    /// frame; the page's `draw-every` query parameter). The lab steps, handles its workers and updates
+    /// `<body data-*>` every frame regardless.
     pub draw_every: u32,
     frames_since_draw: u32,
     last_frame_ms: Option<f64>,
@@ -156,11 +157,12 @@ impl App {
         self.record_chunk();
         self.handle_workers();
         self.frames_since_draw += 1;
-        if self.capture_png || self.frames_since_draw >= self.draw_every {
+        let drawn = self.capture_png || self.frames_since_draw >= self.draw_every;
+        if drawn {
             self.frames_since_draw = 0;
             self.draw();
         }
-        self.publish(now_ms() - work_start);
+        self.publish(now_ms() - work_start, drawn);
         self.adapt_resolution();
         self.expire_notice();
     }

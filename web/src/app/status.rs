@@ -1,14 +1,16 @@
-//! The state mirrored on the page every frame: the HUD, the readouts, the status line, the play
-//! button, and `<body data-*>` for the tests.
+//! The state mirrored on the page: `<body data-*>` for the tests every frame; the HUD, the readouts,
+//! the status line and the play button on the frames that draw the view.
 
 use super::{now_ms, App};
 use crate::dom::{set_data, set_text};
 use lab_core::control::ControlMode;
+use lab_core::lab::Snapshot;
 use lab_core::systems::System;
 
 impl App {
-    /// Mirror the session's snapshot on the page (`work_ms`: this frame's work so far).
-    pub(super) fn publish(&mut self, work_ms: f64) {
+    /// Mirror the session's snapshot on the page (`work_ms`: this frame's work so far; the visible
+    /// readouts only if `readouts_due`).
+    pub(super) fn publish(&mut self, work_ms: f64, readouts_due: bool) {
         let s = self.lab.snapshot();
         set_data("ready", "1");
         if self.renderer.frames() == 1 {
@@ -37,6 +39,19 @@ impl App {
         set_data("running", if s.running { "1" } else { "0" });
         set_data("frameMs", &format!("{:.2}", self.frame_ms));
         set_data("workMs", &format!("{work_ms:.2}"));
+        // The visible readouts follow the view's cadence (`?draw-every`; every frame by default): each
+        // changed text is a layout, paint and composite, which under software rendering cost the
+        // tests' browser as much as the view itself.
+        if readouts_due {
+            self.show_readouts(&s);
+        }
+        if self.lab.dataset().map(|d| d.len()) != self.dataset_len_shown && self.lab.recording_progress().is_none() {
+            self.dataset_changed(false);
+        }
+    }
+
+    /// The HUD, the readouts, the status line and the play button, from `s`.
+    fn show_readouts(&self, s: &Snapshot) {
         let mode_text = match s.mode {
             _ if s.faulted => "stopped",
             ControlMode::SwingUp => "swing-up",
@@ -76,8 +91,5 @@ impl App {
         let play = if s.running { "Pause" } else { "Play" };
         set_text(&self.el.play, play);
         let _ = self.el.play.set_attribute("aria-pressed", if s.running { "true" } else { "false" });
-        if self.lab.dataset().map(|d| d.len()) != self.dataset_len_shown && self.lab.recording_progress().is_none() {
-            self.dataset_changed(false);
-        }
     }
 }
