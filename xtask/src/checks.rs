@@ -121,7 +121,7 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "clippy-wasm",
-        what: "clippy -D warnings for wasm32: the page, its workers and lab-wasm-bench, all targets, and the workspace's crates they use (lab-core, lab-web-view, the worker protocol)",
+        what: "clippy -D warnings for wasm32 (release profile, sharing web-build's host artefacts): the page, its workers and lab-wasm-bench, all targets, and the workspace's crates they use (lab-core, lab-web-view, the worker protocol)",
         needs: &[Need::WasmTarget],
         lane: WEB,
         after: &[],
@@ -350,11 +350,16 @@ fn run_step(tb: &Toolbox, name: &str, out: &Out) -> Result<(), String> {
         // workspace's crates it compiles as dependencies too: lab-core, lab-web-view and the worker
         // protocol, in the features the page builds them with). lab-core's and lab-web-view's own
         // test targets for wasm32 are linted where they are compiled, in the wasm tests' builds
-        // (`wasm-test`), not checked here a second time.
+        // (`wasm-test`), not checked here a second time. In the release profile, after `web-build`
+        // in the same lane: the proc macros and build scripts (host code, ≈ 57 s of CPU in the dev
+        // profile) are the release build's, so only the wasm32 crates are checked (123 → 67 s of CPU;
+        // BENCHMARKS.md); the lints are the same but for code under `cfg(debug_assertions)`, which
+        // the page's crates do not have.
         "clippy-wasm" => out.run(web(cargo(
             tb,
             &[
                 "clippy",
+                "--release",
                 "-p",
                 "lab-web",
                 "-p",
@@ -531,6 +536,8 @@ fn doc_wasm(tb: &Toolbox, out: &Out) -> Result<(), String> {
         tb,
         &[
             "doc",
+            // The release profile, as `clippy-wasm` before it: its check-mode dependencies serve.
+            "--release",
             "--no-deps",
             "-p",
             "lab-core",
