@@ -1,27 +1,13 @@
 //! The rig's velocity estimator on encoder counts: slopes of ramps, and gaps in the frame stream.
 
-use lab_core::protocol::frame::Info;
-use lab_core::protocol::frame::{features, DeviceKind};
+use lab_core::protocol::frame::{features, Info};
 use lab_core::rig::estimator::*;
 use lab_core::sensor::SensorConfig;
 use lab_core::systems::System;
 
+/// The handshake of an emulated QUBE (the protocol tests' bridge, flagged as emulated).
 fn qube_info() -> Info {
-    Info {
-        version: 1,
-        nonce: 1,
-        minor: 0,
-        device: DeviceKind::Furuta,
-        features: features::EMULATED,
-        counts_per_rev: [2048, 2048],
-        travel_um_per_rev: 0,
-        tick_hz: 500,
-        watchdog_periods: 5,
-        max_voltage_mv: 10_000,
-        full_scale_mv: 15_000,
-        firmware_id_len: 0,
-        firmware_id: [0; 32],
-    }
+    Info { nonce: 1, features: features::EMULATED, ..crate::protocol::test_info() }
 }
 
 #[test]

@@ -12,7 +12,8 @@ use lab_core::protocol::qube::{self, CurrentCalibration, SpiCommand, SpiReply};
 use lab_core::protocol::{Bridge, MAX_ENCODED_LEN, MAX_PAYLOAD_LEN, PROTOCOL_VERSION};
 use lab_core::rng::Rng;
 
-fn test_info() -> Info {
+/// The handshake of the test bridge (a Furuta pendulum with tachometer, current sense and LED).
+pub(crate) fn test_info() -> Info {
     let (firmware_id_len, firmware_id) = Info::make_firmware_id("test-bridge 0.1");
     Info {
         version: PROTOCOL_VERSION,
