@@ -78,19 +78,23 @@ impl Lab {
         let model = crate::any_model::load_model_file(text, self.setup.system)
             .map_err(|e| LabError::BadInput(e.to_string()))?;
         let kind = model.kind();
-        let stored = Stored { model, file: text.to_string() };
+        self.store(kind, Stored { model, file: text.to_string() }).map_err(|_| {
+            LabError::BadInput(
+                "kind: analytic model files are for lab-native; the lab's analytic model is the manufacturer's".into(),
+            )
+        })?;
+        Ok(kind)
+    }
+
+    /// Put `stored` in the `slot` of the current system; the analytic model's slot does not exist.
+    fn store(&mut self, slot: ModelKind, stored: Stored) -> Result<(), LabError> {
         let learned = &mut self.learned[system_index(self.setup.system)];
-        match kind {
+        match slot {
             ModelKind::Sysid => learned.sysid = Some(stored),
             ModelKind::Delan => learned.delan = Some(stored),
-            ModelKind::Analytic => {
-                return Err(LabError::BadInput(
-                    "kind: analytic model files are for lab-native; the lab's analytic model is the manufacturer's"
-                        .into(),
-                ))
-            }
+            ModelKind::Analytic => return Err(LabError::BadInput("slot: the analytic model is fixed".into())),
         }
-        Ok(kind)
+        Ok(())
     }
 
     /// Put `model` in the `slot` for the current system *without* the loader's probe
@@ -99,14 +103,7 @@ impl Lab {
     /// Everything else installs files through [`install_model_file`](Self::install_model_file).
     #[doc(hidden)]
     pub fn install_unprobed_model(&mut self, slot: ModelKind, model: AnyModel) -> Result<(), LabError> {
-        let stored = Some(Stored { model, file: String::new() });
-        let learned = &mut self.learned[system_index(self.setup.system)];
-        match slot {
-            ModelKind::Sysid => learned.sysid = stored,
-            ModelKind::Delan => learned.delan = stored,
-            ModelKind::Analytic => return Err(LabError::BadInput("slot: the analytic model is fixed".into())),
-        }
-        Ok(())
+        self.store(slot, Stored { model, file: String::new() })
     }
 
     /// The file a learned or imported model came from (for export), if it exists.

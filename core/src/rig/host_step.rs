@@ -8,7 +8,8 @@
 //! number, the shell's request — writes the safe command for the latest `seq` and Stop **once**, in the
 //! same call that saw it. The shell only moves bytes and passes a monotonic clock (µs): the page's rig
 //! worker calls it from Web Serial or a WebSocket, and its tests (`core/tests/protocol/host_step.rs`)
-//! drive it with the bytes of the bridge firmware's own logic ([`Runner`](crate::protocol::Runner)) in front of a simulated plant.
+//! drive it with the bytes of the bridge firmware's own logic ([`Runner`](crate::protocol::Runner)) in
+//! front of a simulated plant.
 //!
 //! It also keeps what the page shows beside the run: a fixed-memory histogram of the loop latency the
 //! shell measures ([`LatencyHistogram`]), the link's counters (the bridge's missing and late command
