@@ -2,7 +2,7 @@
 // (the same code `lab-native bench --json` times natively; one thread).
 import { createRequire } from 'node:module';
 const require = createRequire(import.meta.url);
-const { DelanTrain, DelanEval, delan_kernels } = require(process.env.LAB_WASM_BENCH_PKG || './pkg/lab_wasm_bench.js');
+const { DelanTrain, DelanEval, delan_kernels, delan_multiply_add_peak } = require(process.env.LAB_WASM_BENCH_PKG || './pkg/lab_wasm_bench.js');
 const steps = Number(process.argv[2] ?? 300);
 const evals = Number(process.argv[3] ?? 20000);
 const train = new DelanTrain(0);
@@ -15,8 +15,21 @@ ev.run(1000);
 t0 = performance.now();
 const sink = ev.run(evals);
 const evalS = (performance.now() - t0) / 1000;
+// The multiply-add peak of this thread (register-only loop, ≈ 0.25 s after a short calibration).
+let t1 = performance.now();
+delan_multiply_add_peak(1 << 20);
+const perIter = Math.max(performance.now() - t1, 1e-3) / (1 << 20);
+const iters = Math.min(Math.max(Math.round(250 / perIter), 1 << 20), 2 ** 32 - 1);
+t1 = performance.now();
+const peakFlops = delan_multiply_add_peak(iters);
+const peakGflops = peakFlops / ((performance.now() - t1) / 1000) / 1e9;
+const samplesPerS = steps * train.samples_per_step() / trainS;
+const productsGflops = samplesPerS * train.product_flops_per_sample() / 1e9;
 console.log(JSON.stringify({
   benchmark: 'delan (wasm, node ' + process.version + ', 1 thread)', kernels: delan_kernels(), steps,
-  batch: train.samples_per_step(), train_samples_per_s: Math.round(steps * train.samples_per_step() / trainS),
+  batch: train.samples_per_step(), train_samples_per_s: Math.round(samplesPerS),
   eval_us_per_state: Math.round(evalS / evals * 1e9) / 1000, final_loss: loss, checksum: sink,
+  product_flop_per_sample: train.product_flops_per_sample(),
+  products_gflops: Math.round(productsGflops * 10) / 10, multiply_add_peak_gflops: Math.round(peakGflops * 10) / 10,
+  products_share_of_peak: Math.round(productsGflops / peakGflops * 1000) / 1000,
 }));

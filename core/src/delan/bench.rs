@@ -70,6 +70,22 @@ impl TrainBench {
         BATCH
     }
 
+    /// Floating-point operations of the matrix products per training sample (a multiply-add counts
+    /// two): the value and `N` tangent streams forward through every layer and the heads, and
+    /// backward the weight gradients of all of them and the input adjoints of all but the first
+    /// layer (40 704 multiply-adds for the paper-sized network). The element-wise activation math and
+    /// the per-sample mechanics are not counted: this is the roofline's numerator.
+    pub fn product_flops_per_sample(&self) -> u64 {
+        let lay = self.trainer.net().layout();
+        let streams = 3u64; // value + ∂/∂q₁ + ∂/∂q₂
+        let depth = lay.depth();
+        let layer = |l: usize| (lay.widths[l] * lay.widths[l + 1]) as u64;
+        let heads = (lay.last_width() * lay.heads) as u64;
+        let trunk: u64 = (0..depth).map(layer).sum();
+        let adjoints: u64 = (1..depth).map(layer).sum::<u64>() + heads;
+        2 * streams * ((trunk + heads) * 2 + adjoints)
+    }
+
     /// Run `steps` training steps serially; returns the last step's total loss.
     pub fn run(&mut self, steps: u64) -> f64 {
         self.run_with(steps, &mut Serial { shards: 1 })

@@ -736,11 +736,25 @@ impl<R: Real> Workspace<R> {
     /// Write the features of configuration `row` (of `rows`): value block and the `N` tangent blocks.
     pub(crate) fn set_input<const N: usize>(&mut self, d0: usize, row: usize, phi: &[R], dphi: &[R]) {
         let rows = self.rows;
-        self.x0[row * d0..(row + 1) * d0].copy_from_slice(&phi[..d0]);
+        copy_short(&mut self.x0[row * d0..(row + 1) * d0], &phi[..d0]);
         for k in 0..N {
             let o = ((k + 1) * rows + row) * d0;
-            self.x0[o..o + d0].copy_from_slice(&dphi[k * d0..(k + 1) * d0]);
+            copy_short(&mut self.x0[o..o + d0], &dphi[k * d0..(k + 1) * d0]);
         }
+    }
+}
+
+/// `dst.copy_from_slice(src)` for the few features of one configuration: `copy_from_slice` of a length
+/// unknown at compile time is a call of `memmove`, which costs more than the copy here (three per row
+/// of every batch); the common lengths get fixed-size copies, which compile to a move or two.
+#[inline(always)]
+fn copy_short<R: Real>(dst: &mut [R], src: &[R]) {
+    match src.len() {
+        2 => dst[..2].copy_from_slice(&src[..2]),
+        4 => dst[..4].copy_from_slice(&src[..4]),
+        6 => dst[..6].copy_from_slice(&src[..6]),
+        8 => dst[..8].copy_from_slice(&src[..8]),
+        _ => dst.copy_from_slice(src),
     }
 }
 

@@ -908,7 +908,8 @@ pub fn evaluate_pairs<R: Real, const N: usize>(
     total
 }
 
-/// One Adam / AMSGrad update of `params` with gradient `grad`.
+/// One Adam / AMSGrad update of `params` with gradient `grad` (vectorised: [`kernels::adam_step`],
+/// the same bits on every instruction set).
 pub fn adam_update<R: Real>(
     st: &mut AdamState<R>,
     o: &super::config::OptimizerConfig,
@@ -918,27 +919,8 @@ pub fn adam_update<R: Real>(
 ) {
     st.t += 1;
     let t = st.t as i32;
-    let b1 = R::from_f64(o.beta1);
-    let b2 = R::from_f64(o.beta2);
-    let one = R::ONE;
-    let c1 = R::from_f64(1.0 / (1.0 - crate::math::powf(o.beta1, f64::from(t))));
-    let c2 = R::from_f64(1.0 / (1.0 - crate::math::powf(o.beta2, f64::from(t))));
-    let lr = R::from_f64(lr);
-    let eps = R::from_f64(o.epsilon);
-    let ams = !st.v_max.is_empty();
-    for i in 0..params.len() {
-        let g = grad[i];
-        let m = b1 * st.m[i] + (one - b1) * g;
-        let v = b2 * st.v[i] + (one - b2) * g * g;
-        st.m[i] = m;
-        st.v[i] = v;
-        let vv = if ams {
-            let vm = st.v_max[i].max(v);
-            st.v_max[i] = vm;
-            vm
-        } else {
-            v
-        };
-        params[i] -= lr * (m * c1) / ((vv * c2).sqrt() + eps);
-    }
+    let c1 = 1.0 / (1.0 - crate::math::powf(o.beta1, f64::from(t)));
+    let c2 = 1.0 / (1.0 - crate::math::powf(o.beta2, f64::from(t)));
+    let AdamState { m, v, v_max, .. } = st;
+    kernels::adam_step(kernels::current(), [o.beta1, o.beta2, c1, c2, lr, o.epsilon], grad, m, v, v_max, params);
 }

@@ -14,8 +14,21 @@ fn random<R: Real>(n: usize, rng: &mut Rng) -> Vec<R> {
 
 fn check_gemm<R: Real>(isa: Isa, tol: f64) {
     let mut rng = Rng::seed_from_u64(5);
-    let shapes =
-        [(1, 1, 1), (3, 64, 64), (7, 17, 5), (13, 64, 4), (64, 64, 300), (4, 64, 1539), (25, 33, 70), (6, 3, 64)];
+    // Few rows (≤ 3: one configuration's streams at control time) take their own tiles: wide, narrow
+    // and ragged `n`, and `k` beyond one panel.
+    let shapes = [
+        (1, 1, 1),
+        (3, 64, 64),
+        (1, 64, 64),
+        (2, 80, 9),
+        (3, 133, 200),
+        (7, 17, 5),
+        (13, 64, 4),
+        (64, 64, 300),
+        (4, 64, 1539),
+        (25, 33, 70),
+        (6, 3, 64),
+    ];
     for &(m, n, k) in &shapes {
         for transposed_a in [false, true] {
             for accumulate in [false, true] {
@@ -131,7 +144,56 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
     }
 }
 
+/// Adam / AMSGrad on every instruction set against the scalar formula written out here, bit for bit
+/// (lengths with and without a vector remainder; NaN gradients and equal zeros for `max`).
+fn check_adam<R: Real>(isa: Isa) {
+    let mut rng = Rng::seed_from_u64(9);
+    for (n, ams) in [(1, false), (37, true), (4768, false), (4768, true), (64, true)] {
+        let mut grad = random::<R>(n, &mut rng);
+        let m0 = random::<R>(n, &mut rng);
+        let v0: Vec<R> = random::<R>(n, &mut rng).into_iter().map(|x| x * x).collect();
+        let mut vmax0: Vec<R> =
+            if ams { random::<R>(n, &mut rng).into_iter().map(|x| x * x).collect() } else { vec![] };
+        let p0 = random::<R>(n, &mut rng);
+        if n > 40 {
+            grad[5] = R::from_f64(f64::NAN);
+            if ams {
+                vmax0[7] = R::ZERO;
+                grad[7] = R::ZERO;
+            }
+        }
+        let k = [0.9, 0.999, 1.0 / (1.0 - 0.9f64.powi(3)), 1.0 / (1.0 - 0.999f64.powi(3)), 1e-3, 1e-8];
+        let (mut m, mut v, mut vmax, mut p) = (m0.clone(), v0.clone(), vmax0.clone(), p0.clone());
+        kernels::adam_step(isa, k, &grad, &mut m, &mut v, &mut vmax, &mut p);
+        let r = |x: f64| R::from_f64(x);
+        let (b1, b2, c1, c2, lr, eps) = (r(k[0]), r(k[1]), r(k[2]), r(k[3]), r(k[4]), r(k[5]));
+        for i in 0..n {
+            let g = grad[i];
+            let mi = b1 * m0[i] + (R::ONE - b1) * g;
+            let vi = b2 * v0[i] + (R::ONE - b2) * g * g;
+            let vv = if ams { vmax0[i].max(vi) } else { vi };
+            let pi = p0[i] - lr * (mi * c1) / ((vv * c2).sqrt() + eps);
+            let what = format!("{} {} adam n={n} ams={ams} [{i}]", isa.name(), R::NAME);
+            // NaNs compare as NaNs (wasm leaves their payload to the engine), everything else by its bits.
+            let bits = |x: R| if x.to_f64().is_nan() { u64::MAX } else { x.to_f64().to_bits() };
+            assert_eq!(bits(m[i]), bits(mi), "{what}: m");
+            assert_eq!(bits(v[i]), bits(vi), "{what}: v");
+            assert_eq!(bits(p[i]), bits(pi), "{what}: p");
+            if ams {
+                assert_eq!(bits(vmax[i]), bits(vv), "{what}: v_max");
+            }
+        }
+    }
+}
+
 lab_testkit::lab_test! {
+    fn delan_kernels_adam_gives_the_scalar_formulas_bits_on_every_isa() {
+        for isa in Isa::available() {
+            check_adam::<f32>(isa);
+            check_adam::<f64>(isa);
+        }
+    }
+
     fn delan_kernels_every_isa_matches_the_reference_products() {
         let isas = Isa::available();
         assert!(isas.contains(&Isa::Scalar));

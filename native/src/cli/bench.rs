@@ -7,6 +7,31 @@ use lab_core::delan::bench::{EvalBench, TrainBench};
 use lab_core::delan::kernels::{self, Isa};
 use std::time::Instant;
 
+/// The `f32` multiply-add peak (GFLOP/s) of `threads` threads running
+/// [`kernels::multiply_add_peak`] at once for about a quarter of a second.
+fn multiply_add_peak(isa: Isa, threads: usize) -> f64 {
+    // Calibrate the iterations to ≈ 0.25 s on one thread.
+    let t0 = Instant::now();
+    let (sink, _) = kernels::multiply_add_peak(isa, 1 << 20);
+    std::hint::black_box(sink);
+    let per_iter = t0.elapsed().as_secs_f64().max(1e-9) / f64::from(1u32 << 20);
+    let iters = ((0.25 / per_iter) as usize).clamp(1 << 20, 1 << 32);
+    let t1 = Instant::now();
+    let flops: u64 = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads).map(|_| s.spawn(|| kernels::multiply_add_peak(isa, iters))).collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().map_or(0, |(sink, f)| {
+                    std::hint::black_box(sink);
+                    f
+                })
+            })
+            .sum()
+    });
+    flops as f64 / t1.elapsed().as_secs_f64() / 1e9
+}
+
 /// Arguments of `bench`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -61,6 +86,10 @@ pub fn run(args: Args) -> CliResult {
     sink += e.run_f32(args.evals);
     let eval_f32_us = t1.elapsed().as_secs_f64() * 1e6 / args.evals as f64;
     std::hint::black_box(sink);
+    let peak1 = multiply_add_peak(isa, 1);
+    let peak = multiply_add_peak(isa, args.threads);
+    let flops = TrainBench::new(0).product_flops_per_sample() as f64;
+    let products_gflops = sps * flops / 1e9;
     if args.json {
         let out = serde_json::json!({
             "train_samples_per_s": sps.round(),
@@ -73,6 +102,11 @@ pub fn run(args: Args) -> CliResult {
             "width": 64,
             "steps": args.steps,
             "final_loss": loss,
+            "product_flop_per_sample": flops,
+            "products_gflops": (products_gflops * 10.0).round() / 10.0,
+            "fma_peak_gflops": (peak * 10.0).round() / 10.0,
+            "fma_peak_gflops_1thread": (peak1 * 10.0).round() / 10.0,
+            "products_share_of_peak": (products_gflops / peak * 1000.0).round() / 1000.0,
         });
         println!("{out}");
     } else {
@@ -80,6 +114,16 @@ pub fn run(args: Args) -> CliResult {
         println!("  training:   {:>10.0} samples/s on {} thread(s) ({:.0} on 1)", sps, args.threads, sps1);
         println!("  evaluation: {:>10.3} µs per state (H, c, g, V, T)", eval_us);
         println!("  evaluation: {:>10.3} µs per state with the network in f32 (for comparison)", eval_f32_us);
+        println!(
+            "  roofline:   the products ({:.1} kFLOP per sample) ran at {:.1} GFLOP/s, {:.0} % of the {:.1} GFLOP/s \
+             f32 multiply-add peak of {} thread(s) ({:.1} on 1)",
+            flops / 1e3,
+            products_gflops,
+            100.0 * products_gflops / peak,
+            peak,
+            args.threads,
+            peak1
+        );
     }
     Ok(())
 }

@@ -35,6 +35,21 @@ impl DelanTrain {
     pub fn samples_per_step(&self) -> u32 {
         self.0.samples_per_step() as u32
     }
+    /// Floating-point operations of the matrix products per sample (the roofline's numerator).
+    pub fn product_flops_per_sample(&self) -> f64 {
+        self.0.product_flops_per_sample() as f64
+    }
+}
+
+/// `iters` iterations of the kernels' register-only multiply-add loop (`f32`, this build's widest
+/// instruction set); returns the floating-point operations done, to be timed from Node (the
+/// multiply-add peak of one wasm thread).
+#[wasm_bindgen]
+pub fn delan_multiply_add_peak(iters: u32) -> f64 {
+    let isa = lab_core::delan::kernels::best();
+    let (sink, flops) = lab_core::delan::kernels::multiply_add_peak(isa, iters as usize);
+    core::hint::black_box(sink);
+    flops as f64
 }
 
 /// Single-state evaluations of the paper-sized DeLaN model (`H`, `c`, `g`, `V`, `T` in `f64`).

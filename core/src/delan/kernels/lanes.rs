@@ -25,6 +25,16 @@ pub(crate) trait Lanes: Copy {
     unsafe fn add(a: Self, b: Self) -> Self;
     /// Sum of the lanes.
     unsafe fn hsum(v: Self) -> Self::E;
+    /// `a · b` (rounded once).
+    unsafe fn mul(a: Self, b: Self) -> Self;
+    /// `a − b`.
+    unsafe fn sub(a: Self, b: Self) -> Self;
+    /// `a / b` (IEEE, correctly rounded).
+    unsafe fn div(a: Self, b: Self) -> Self;
+    /// `√a` (IEEE, correctly rounded).
+    unsafe fn sqrt(a: Self) -> Self;
+    /// `if a > b { a } else { b }` per lane (so `b` when either is NaN or both are zeros).
+    unsafe fn max(a: Self, b: Self) -> Self;
 }
 
 /// Rows of `B` consumed per pass (keeps a `KC × 64` panel of `B` in L1 for the long products).
@@ -66,6 +76,72 @@ unsafe fn block<V: Lanes, const MR: usize, const NR: usize>(
                 let v = if accumulate { V::add(V::load(cp), acc[i][j]) } else { acc[i][j] };
                 V::store(cp, v);
             }
+        }
+    }
+}
+
+/// [`block`] for at most three rows: the rows' broadcasts first, then one column vector of `B` at a
+/// time (`3 × NR` accumulators, three broadcasts and one `B` vector live: sixteen registers for
+/// `NR = 4` on AVX2).
+#[inline(always)]
+unsafe fn block_few<V: Lanes, const MR: usize, const NR: usize>(
+    kc: usize,
+    a: *const V::E,
+    rsa: usize,
+    csa: usize,
+    b: *const V::E,
+    rsb: usize,
+    c: *mut V::E,
+    rsc: usize,
+    accumulate: bool,
+) {
+    // SAFETY (whole function): the caller guarantees every address formed below is in bounds.
+    unsafe {
+        let mut acc = [[V::zero(); NR]; MR];
+        for p in 0..kc {
+            let bp = b.add(p * rsb);
+            let ap = a.add(p * csa);
+            let mut av = [V::zero(); MR];
+            for i in 0..MR {
+                av[i] = V::splat(ap.add(i * rsa));
+            }
+            for j in 0..NR {
+                let bv = V::load(bp.add(j * V::W));
+                for i in 0..MR {
+                    acc[i][j] = V::mul_add(av[i], bv, acc[i][j]);
+                }
+            }
+        }
+        for i in 0..MR {
+            for j in 0..NR {
+                let cp = c.add(i * rsc + j * V::W);
+                let v = if accumulate { V::add(V::load(cp), acc[i][j]) } else { acc[i][j] };
+                V::store(cp, v);
+            }
+        }
+    }
+}
+
+/// Rows `0..m ≤ 3` of one column strip of width `NR·W`, in [`block_few`] tiles.
+#[inline(always)]
+unsafe fn strip_few<V: Lanes, const NR: usize>(
+    m: usize,
+    kc: usize,
+    a: *const V::E,
+    rsa: usize,
+    csa: usize,
+    b: *const V::E,
+    rsb: usize,
+    c: *mut V::E,
+    rsc: usize,
+    accumulate: bool,
+) {
+    // SAFETY: forwarded from the caller; row offsets stay below `m`.
+    unsafe {
+        match m {
+            3 => block_few::<V, 3, NR>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
+            2 => block_few::<V, 2, NR>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
+            _ => block_few::<V, 1, NR>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
         }
     }
 }
@@ -142,6 +218,15 @@ pub(crate) unsafe fn gemm<V: Lanes, const MR: usize, const NR: usize>(
             let ap = a.add(p0 * csa);
             let bp = b.add(p0 * rsb);
             let mut j = 0;
+            // A few rows (one configuration's value and tangent streams at control time): the
+            // `MR × NR` tiles would leave most of the accumulators idle and the chains of dependent
+            // multiply-adds too few to hide their latency; `3 × 4` tiles keep twelve chains busy.
+            if m <= 3 {
+                while j + 4 * V::W <= n {
+                    strip_few::<V, 4>(m, kc, ap, rsa, csa, bp.add(j), rsb, c.add(j), rsc, acc);
+                    j += 4 * V::W;
+                }
+            }
             while j + NR * V::W <= n {
                 strip::<V, MR, NR>(m, kc, ap, rsa, csa, bp.add(j), rsb, c.add(j), rsc, acc);
                 j += NR * V::W;
@@ -278,8 +363,118 @@ macro_rules! scalar_lanes {
             unsafe fn hsum(v: Self) -> $t {
                 v.0
             }
+            #[inline(always)]
+            unsafe fn mul(a: Self, b: Self) -> Self {
+                Scalar(a.0 * b.0)
+            }
+            #[inline(always)]
+            unsafe fn sub(a: Self, b: Self) -> Self {
+                Scalar(a.0 - b.0)
+            }
+            #[inline(always)]
+            unsafe fn div(a: Self, b: Self) -> Self {
+                Scalar(a.0 / b.0)
+            }
+            #[inline(always)]
+            unsafe fn sqrt(a: Self) -> Self {
+                Scalar(<$t as crate::delan::Real>::sqrt(a.0))
+            }
+            #[inline(always)]
+            unsafe fn max(a: Self, b: Self) -> Self {
+                Scalar(if a.0 > b.0 { a.0 } else { b.0 })
+            }
         }
     };
 }
 scalar_lanes!(f32);
 scalar_lanes!(f64);
+
+/// Independent multiply-add chains per [`peak`] loop: enough to cover the latency of every
+/// supported instruction set's FMA pipes (Zen 3: 2 pipes × 4 cycles; Skylake-SP: 2 × 4).
+const PEAK_CHAINS: usize = 12;
+
+/// The machine's multiply-add peak for `V`: [`PEAK_CHAINS`] independent chains `a ← a·b + c`, `iters`
+/// times, nothing else (no loads or stores in the loop). Returns the lanes' sum (so the work stays).
+///
+/// # Safety
+/// The caller guarantees the instruction set of `V`.
+#[inline(always)]
+pub(crate) unsafe fn peak<V: Lanes>(iters: usize, x: &[V::E; 3]) -> V::E {
+    // SAFETY: the pointers are to `x`'s elements; the instruction set is the caller's guarantee.
+    unsafe {
+        let (b, c) = (V::splat(&x[0]), V::splat(&x[1]));
+        let mut acc = [V::splat(&x[2]); PEAK_CHAINS];
+        for _ in 0..iters {
+            for a in acc.iter_mut() {
+                *a = V::mul_add(*a, b, c);
+            }
+        }
+        let mut s = acc[0];
+        for a in &acc[1..] {
+            s = V::add(s, *a);
+        }
+        V::hsum(s)
+    }
+}
+
+/// Floating-point operations of one [`peak`] loop iteration for `V` (a multiply-add counts two).
+pub(crate) const fn peak_flops_per_iter<V: Lanes>() -> u64 {
+    (PEAK_CHAINS * V::W * 2) as u64
+}
+
+/// The constants of one Adam / AMSGrad step, in the element type.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct AdamStep<T> {
+    pub b1: T,
+    pub one_minus_b1: T,
+    pub b2: T,
+    pub one_minus_b2: T,
+    pub c1: T,
+    pub c2: T,
+    pub lr: T,
+    pub eps: T,
+}
+
+/// One Adam / AMSGrad step over the first `n − n % W` elements; returns how many it did. Element by
+/// element, with the scalar formula's operations in its order (no fused multiply-add):
+/// `m ← b₁m + (1−b₁)g`, `v ← b₂v + ((1−b₂)g)g`, `v̂ ← max(v̂, v)` (AMSGrad: `vmax` non-null),
+/// `p ← p − (lr·(m·c₁)) / (√(v̂·c₂) + ε)` — so every instruction set gives the same bits.
+///
+/// # Safety
+/// `g`, `m`, `v`, `p` (and `vmax` unless null) hold `n` valid elements; the instruction set of `V`.
+#[inline(always)]
+pub(crate) unsafe fn adam<V: Lanes>(
+    n: usize,
+    k: &AdamStep<V::E>,
+    g: *const V::E,
+    m: *mut V::E,
+    v: *mut V::E,
+    vmax: *mut V::E,
+    p: *mut V::E,
+) -> usize {
+    // SAFETY (whole function): every offset stays below `n`; the caller guarantees the rest.
+    unsafe {
+        let (b1, ob1, b2, ob2) =
+            (V::splat(&k.b1), V::splat(&k.one_minus_b1), V::splat(&k.b2), V::splat(&k.one_minus_b2));
+        let (c1, c2, lr, eps) = (V::splat(&k.c1), V::splat(&k.c2), V::splat(&k.lr), V::splat(&k.eps));
+        let mut i = 0;
+        while i + V::W <= n {
+            let gi = V::load(g.add(i));
+            let mi = V::add(V::mul(b1, V::load(m.add(i))), V::mul(ob1, gi));
+            let vi = V::add(V::mul(b2, V::load(v.add(i))), V::mul(V::mul(ob2, gi), gi));
+            V::store(m.add(i), mi);
+            V::store(v.add(i), vi);
+            let vv = if vmax.is_null() {
+                vi
+            } else {
+                let vm = V::max(V::load(vmax.add(i)), vi);
+                V::store(vmax.add(i), vm);
+                vm
+            };
+            let step = V::div(V::mul(lr, V::mul(mi, c1)), V::add(V::sqrt(V::mul(vv, c2)), eps));
+            V::store(p.add(i), V::sub(V::load(p.add(i)), step));
+            i += V::W;
+        }
+        i
+    }
+}

@@ -407,6 +407,100 @@ pub fn act_backward<R: Real>(isa: Isa, n_tan: usize, u: &[R], d1: &[R], d2: &[R]
     }
 }
 
+/// One Adam / AMSGrad update, element-wise and vectorised, with the scalar formula's operations in its
+/// order, so that every instruction set gives the same bits: `m ← β₁m + (1−β₁)g`,
+/// `v ← β₂v + ((1−β₂)g)g`, `v̂ ← max(v̂, v)` (AMSGrad, when `v_max` is not empty), and
+/// `p ← p − (lr·(m·c₁)) / (√(v̂·c₂) + ε)` with the bias corrections `c₁ = 1/(1−β₁ᵗ)`, `c₂ = 1/(1−β₂ᵗ)`.
+///
+/// # Panics
+/// If the slices' lengths differ (`v_max` may be empty).
+#[allow(clippy::too_many_arguments, unused_unsafe)]
+pub fn adam_step<R: Real>(
+    isa: Isa,
+    [beta1, beta2, c1, c2, lr, eps]: [f64; 6],
+    grad: &[R],
+    m: &mut [R],
+    v: &mut [R],
+    v_max: &mut [R],
+    params: &mut [R],
+) {
+    let n = params.len();
+    assert!(
+        grad.len() == n && m.len() == n && v.len() == n && (v_max.is_empty() || v_max.len() == n),
+        "adam_step: slices of different lengths"
+    );
+    let (b1, b2) = (R::from_f64(beta1), R::from_f64(beta2));
+    let k = lanes::AdamStep {
+        b1,
+        one_minus_b1: R::ONE - b1,
+        b2,
+        one_minus_b2: R::ONE - b2,
+        c1: R::from_f64(c1),
+        c2: R::from_f64(c2),
+        lr: R::from_f64(lr),
+        eps: R::from_f64(eps),
+    };
+    let vmax = if v_max.is_empty() { core::ptr::null_mut() } else { v_max.as_mut_ptr() };
+    let (g, mp, vp, pp) = (grad.as_ptr(), m.as_mut_ptr(), v.as_mut_ptr(), params.as_mut_ptr());
+    // SAFETY: the lengths are checked above; each arm runs only where its instruction set is available.
+    unsafe {
+        let done = match isa {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 if detected() >= 2 => x86::adam_avx512(n, &k, g, mp, vp, vmax, pp),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 if detected() >= 1 => x86::adam_avx2(n, &k, g, mp, vp, vmax, pp),
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            Isa::Simd128 => {
+                if is_f32::<R>() {
+                    let k: &lanes::AdamStep<f32> = &*(&k as *const lanes::AdamStep<R>).cast();
+                    lanes::adam::<wasm::F32x4>(n, k, g.cast(), mp.cast(), vp.cast(), vmax.cast(), pp.cast())
+                } else {
+                    let k: &lanes::AdamStep<f64> = &*(&k as *const lanes::AdamStep<R>).cast();
+                    lanes::adam::<wasm::F64x2>(n, k, g.cast(), mp.cast(), vp.cast(), vmax.cast(), pp.cast())
+                }
+            }
+            _ => 0,
+        };
+        // The rest (and everything on the scalar path), one element at a time: the same operations.
+        let (g, mp, vp, pp) = (g.add(done), mp.add(done), vp.add(done), pp.add(done));
+        let vmax = if vmax.is_null() { vmax } else { vmax.add(done) };
+        if is_f32::<R>() {
+            let k: &lanes::AdamStep<f32> = &*(&k as *const lanes::AdamStep<R>).cast();
+            lanes::adam::<lanes::Scalar<f32>>(n - done, k, g.cast(), mp.cast(), vp.cast(), vmax.cast(), pp.cast());
+        } else {
+            let k: &lanes::AdamStep<f64> = &*(&k as *const lanes::AdamStep<R>).cast();
+            lanes::adam::<lanes::Scalar<f64>>(n - done, k, g.cast(), mp.cast(), vp.cast(), vmax.cast(), pp.cast());
+        }
+    }
+}
+
+/// The `f32` multiply-add peak of one thread on instruction set `isa`: `iters` iterations of
+/// independent register-only multiply-add chains (the roofline the products are measured against;
+/// time it in the shell). Returns a checksum (keep it, or the work may be optimised away) and the
+/// floating-point operations done (a multiply-add counts two; wasm's is a multiply and an add).
+#[allow(unused_unsafe)] // no unsafe arm on targets without SIMD dispatch
+pub fn multiply_add_peak(isa: Isa, iters: usize) -> (f32, u64) {
+    // Inputs the compiler cannot see through: a contraction towards the fixed point `c / (1 − b)`.
+    let x = core::hint::black_box([0.999_999_f32, 1.0e-7, 1.0]);
+    // SAFETY: each arm runs only where its instruction set is available.
+    unsafe {
+        match isa {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 if detected() >= 2 => x86::peak_avx512(iters, &x),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 if detected() >= 1 => x86::peak_avx2(iters, &x),
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            Isa::Simd128 => {
+                (lanes::peak::<wasm::F32x4>(iters, &x), iters as u64 * lanes::peak_flops_per_iter::<wasm::F32x4>())
+            }
+            _ => (
+                lanes::peak::<lanes::Scalar<f32>>(iters, &x),
+                iters as u64 * lanes::peak_flops_per_iter::<lanes::Scalar<f32>>(),
+            ),
+        }
+    }
+}
+
 /// Naive triple-loop `C (=|+=) A · B` in `f64`, the reference the kernels are tested against.
 pub fn gemm_reference<R: Real>(
     m: usize,

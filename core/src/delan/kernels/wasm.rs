@@ -42,6 +42,27 @@ impl Lanes for F32x4 {
         Self(f32x4_add(a.0, b.0))
     }
     #[inline(always)]
+    unsafe fn mul(a: Self, b: Self) -> Self {
+        Self(f32x4_mul(a.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn sub(a: Self, b: Self) -> Self {
+        Self(f32x4_sub(a.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn div(a: Self, b: Self) -> Self {
+        Self(f32x4_div(a.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn sqrt(a: Self) -> Self {
+        Self(f32x4_sqrt(a.0))
+    }
+    #[inline(always)]
+    unsafe fn max(a: Self, b: Self) -> Self {
+        // `pmax(b, a)` = `if b < a { a } else { b }`: `b` on NaN or equal zeros, as the trait asks.
+        Self(f32x4_pmax(b.0, a.0))
+    }
+    #[inline(always)]
     unsafe fn hsum(v: Self) -> f32 {
         let v = v.0;
         (f32x4_extract_lane::<0>(v) + f32x4_extract_lane::<1>(v))
@@ -78,6 +99,27 @@ impl Lanes for F64x2 {
     #[inline(always)]
     unsafe fn add(a: Self, b: Self) -> Self {
         Self(f64x2_add(a.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn mul(a: Self, b: Self) -> Self {
+        Self(f64x2_mul(a.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn sub(a: Self, b: Self) -> Self {
+        Self(f64x2_sub(a.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn div(a: Self, b: Self) -> Self {
+        Self(f64x2_div(a.0, b.0))
+    }
+    #[inline(always)]
+    unsafe fn sqrt(a: Self) -> Self {
+        Self(f64x2_sqrt(a.0))
+    }
+    #[inline(always)]
+    unsafe fn max(a: Self, b: Self) -> Self {
+        // `pmax(b, a)` = `if b < a { a } else { b }`: `b` on NaN or equal zeros, as the trait asks.
+        Self(f64x2_pmax(b.0, a.0))
     }
     #[inline(always)]
     unsafe fn hsum(v: Self) -> f64 {

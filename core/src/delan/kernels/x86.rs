@@ -12,7 +12,8 @@ use core::arch::x86_64::*;
 macro_rules! x86_lanes {
     ($name:ident, $reg:ty, $t:ty, $w:expr,
      zero = $zero:ident, splat = $splat:ident, load = $load:ident, store = $store:ident,
-     fma = $fma:ident, add = $add:ident, hsum = |$v:ident| $hsum:expr) => {
+     fma = $fma:ident, add = $add:ident, mul = $mul:ident, sub = $sub:ident, div = $div:ident,
+     sqrt = $sqrt:ident, max = $max:ident, hsum = |$v:ident| $hsum:expr) => {
         #[derive(Clone, Copy)]
         pub(crate) struct $name($reg);
         impl Lanes for $name {
@@ -54,6 +55,31 @@ macro_rules! x86_lanes {
                 // SAFETY: the caller guarantees the feature.
                 unsafe { $hsum }
             }
+            #[inline(always)]
+            unsafe fn mul(a: Self, b: Self) -> Self {
+                // SAFETY: the caller guarantees the feature.
+                Self(unsafe { $mul(a.0, b.0) })
+            }
+            #[inline(always)]
+            unsafe fn sub(a: Self, b: Self) -> Self {
+                // SAFETY: the caller guarantees the feature.
+                Self(unsafe { $sub(a.0, b.0) })
+            }
+            #[inline(always)]
+            unsafe fn div(a: Self, b: Self) -> Self {
+                // SAFETY: the caller guarantees the feature.
+                Self(unsafe { $div(a.0, b.0) })
+            }
+            #[inline(always)]
+            unsafe fn sqrt(a: Self) -> Self {
+                // SAFETY: the caller guarantees the feature.
+                Self(unsafe { $sqrt(a.0) })
+            }
+            #[inline(always)]
+            unsafe fn max(a: Self, b: Self) -> Self {
+                // SAFETY: the caller guarantees the feature (`max` returns `b` on NaN or equal zeros).
+                Self(unsafe { $max(a.0, b.0) })
+            }
         }
     };
 }
@@ -69,6 +95,11 @@ x86_lanes!(
     store = _mm256_storeu_ps,
     fma = _mm256_fmadd_ps,
     add = _mm256_add_ps,
+    mul = _mm256_mul_ps,
+    sub = _mm256_sub_ps,
+    div = _mm256_div_ps,
+    sqrt = _mm256_sqrt_ps,
+    max = _mm256_max_ps,
     hsum = |v| {
         let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
         let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
@@ -87,6 +118,11 @@ x86_lanes!(
     store = _mm256_storeu_pd,
     fma = _mm256_fmadd_pd,
     add = _mm256_add_pd,
+    mul = _mm256_mul_pd,
+    sub = _mm256_sub_pd,
+    div = _mm256_div_pd,
+    sqrt = _mm256_sqrt_pd,
+    max = _mm256_max_pd,
     hsum = |v| {
         let s = _mm_add_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd::<1>(v));
         let s = _mm_add_sd(s, _mm_unpackhi_pd(s, s));
@@ -104,6 +140,11 @@ x86_lanes!(
     store = _mm512_storeu_ps,
     fma = _mm512_fmadd_ps,
     add = _mm512_add_ps,
+    mul = _mm512_mul_ps,
+    sub = _mm512_sub_ps,
+    div = _mm512_div_ps,
+    sqrt = _mm512_sqrt_ps,
+    max = _mm512_max_ps,
     hsum = |v| _mm512_reduce_add_ps(v)
 );
 x86_lanes!(
@@ -117,6 +158,11 @@ x86_lanes!(
     store = _mm512_storeu_pd,
     fma = _mm512_fmadd_pd,
     add = _mm512_add_pd,
+    mul = _mm512_mul_pd,
+    sub = _mm512_sub_pd,
+    div = _mm512_div_pd,
+    sqrt = _mm512_sqrt_pd,
+    max = _mm512_max_pd,
     hsum = |v| _mm512_reduce_add_pd(v)
 );
 
@@ -280,6 +326,78 @@ pub(crate) fn detect() -> u8 {
             1
         } else {
             0
+        }
+    }
+}
+
+/// [`lanes::peak`] on AVX2 + FMA (`f32`); returns the checksum and the operations done.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn peak_avx2(iters: usize, x: &[f32; 3]) -> (f32, u64) {
+    // SAFETY: the feature is enabled on this function.
+    (unsafe { lanes::peak::<Avx2F32>(iters, x) }, iters as u64 * lanes::peak_flops_per_iter::<Avx2F32>())
+}
+
+/// [`lanes::peak`] on AVX-512 (`f32`); returns the checksum and the operations done.
+///
+/// # Safety
+/// The CPU must support AVX-512 F.
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx2,fma")]
+pub(crate) unsafe fn peak_avx512(iters: usize, x: &[f32; 3]) -> (f32, u64) {
+    // SAFETY: the feature is enabled on this function.
+    (unsafe { lanes::peak::<Avx512F32>(iters, x) }, iters as u64 * lanes::peak_flops_per_iter::<Avx512F32>())
+}
+
+/// [`lanes::adam`] on AVX2 (`f32` or `f64` by `R`); returns how many elements it did.
+///
+/// # Safety
+/// The CPU must support AVX2; the pointers must satisfy [`lanes::adam`].
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn adam_avx2<R: Real>(
+    n: usize,
+    k: &lanes::AdamStep<R>,
+    g: *const R,
+    m: *mut R,
+    v: *mut R,
+    vmax: *mut R,
+    p: *mut R,
+) -> usize {
+    // SAFETY: forwarded; the element type is matched by name before the casts.
+    unsafe {
+        if super::is_f32::<R>() {
+            let k: &lanes::AdamStep<f32> = &*(k as *const lanes::AdamStep<R>).cast();
+            lanes::adam::<Avx2F32>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
+        } else {
+            let k: &lanes::AdamStep<f64> = &*(k as *const lanes::AdamStep<R>).cast();
+            lanes::adam::<Avx2F64>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
+        }
+    }
+}
+
+/// [`lanes::adam`] on AVX-512 (`f32` or `f64` by `R`); returns how many elements it did.
+///
+/// # Safety
+/// The CPU must support AVX-512 F; the pointers must satisfy [`lanes::adam`].
+#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx2,fma")]
+pub(crate) unsafe fn adam_avx512<R: Real>(
+    n: usize,
+    k: &lanes::AdamStep<R>,
+    g: *const R,
+    m: *mut R,
+    v: *mut R,
+    vmax: *mut R,
+    p: *mut R,
+) -> usize {
+    // SAFETY: forwarded; the element type is matched by name before the casts.
+    unsafe {
+        if super::is_f32::<R>() {
+            let k: &lanes::AdamStep<f32> = &*(k as *const lanes::AdamStep<R>).cast();
+            lanes::adam::<Avx512F32>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
+        } else {
+            let k: &lanes::AdamStep<f64> = &*(k as *const lanes::AdamStep<R>).cast();
+            lanes::adam::<Avx512F64>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
         }
     }
 }
