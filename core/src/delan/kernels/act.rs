@@ -30,8 +30,9 @@ fn softplus3_given_exp<R: Real>(x: R, e: R) -> (R, R, R) {
     (s0, s1, s2)
 }
 
-/// Elements per [`softplus3_block`].
-const BLOCK: usize = 32;
+/// Elements per [`softplus3_block`]: a whole 64-unit row (eight AVX2 `f32` vectors in flight; the
+/// activation pass took ≈ 15 % less time than with 32 in the training profile, BENCHMARKS.md).
+const BLOCK: usize = 64;
 
 /// [`softplus3`] over one block of [`BLOCK`] elements, in stages (the exponential of every element,
 /// then the rest): each stage is a short loop of independent vectors, so the out-of-order core overlaps
