@@ -90,6 +90,7 @@ pub fn run(args: Args) -> CliResult {
     let peak = multiply_add_peak(isa, args.threads);
     let flops = TrainBench::new(0).product_flops_per_sample() as f64;
     let products_gflops = sps * flops / 1e9;
+    let vector = isa != Isa::Scalar;
     if args.json {
         let out = serde_json::json!({
             "train_samples_per_s": sps.round(),
@@ -104,9 +105,11 @@ pub fn run(args: Args) -> CliResult {
             "final_loss": loss,
             "product_flop_per_sample": flops,
             "products_gflops": (products_gflops * 10.0).round() / 10.0,
-            "fma_peak_gflops": (peak * 10.0).round() / 10.0,
-            "fma_peak_gflops_1thread": (peak1 * 10.0).round() / 10.0,
-            "products_share_of_peak": (products_gflops / peak * 1000.0).round() / 1000.0,
+            // The scalar loop is no bound for the scalar kernels (the compiler vectorises their
+            // products for the baseline target): no peak for them.
+            "fma_peak_gflops": vector.then(|| (peak * 10.0).round() / 10.0),
+            "fma_peak_gflops_1thread": vector.then(|| (peak1 * 10.0).round() / 10.0),
+            "products_share_of_peak": vector.then(|| (products_gflops / peak * 1000.0).round() / 1000.0),
         });
         println!("{out}");
     } else {
@@ -114,7 +117,8 @@ pub fn run(args: Args) -> CliResult {
         println!("  training:   {:>10.0} samples/s on {} thread(s) ({:.0} on 1)", sps, args.threads, sps1);
         println!("  evaluation: {:>10.3} µs per state (H, c, g, V, T)", eval_us);
         println!("  evaluation: {:>10.3} µs per state with the network in f32 (for comparison)", eval_f32_us);
-        println!(
+        if vector {
+            println!(
             "  roofline:   the products ({:.1} kFLOP per sample) ran at {:.1} GFLOP/s, {:.0} % of the {:.1} GFLOP/s \
              f32 multiply-add peak of {} thread(s) ({:.1} on 1)",
             flops / 1e3,
@@ -124,6 +128,7 @@ pub fn run(args: Args) -> CliResult {
             args.threads,
             peak1
         );
+        }
     }
     Ok(())
 }

@@ -477,7 +477,9 @@ pub fn adam_step<R: Real>(
 /// The `f32` multiply-add peak of one thread on instruction set `isa`: `iters` iterations of
 /// independent register-only multiply-add chains (the roofline the products are measured against;
 /// time it in the shell). Returns a checksum (keep it, or the work may be optimised away) and the
-/// floating-point operations done (a multiply-add counts two; wasm's is a multiply and an add).
+/// floating-point operations done (a multiply-add counts two; wasm's is a multiply and an add). For
+/// [`Isa::Scalar`] it is the scalar loop's rate, no bound for the scalar kernels (the compiler
+/// vectorises their products for the baseline target).
 #[allow(unused_unsafe)] // no unsafe arm on targets without SIMD dispatch
 pub fn multiply_add_peak(isa: Isa, iters: usize) -> (f32, u64) {
     // Inputs the compiler cannot see through: a contraction towards the fixed point `c / (1 − b)`.
