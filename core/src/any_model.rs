@@ -137,6 +137,24 @@ pub fn load_model_file(text: &str, system: System) -> Result<AnyModel, ModelFile
     Ok(model)
 }
 
+/// The quality gate's verdict a DeLaN model file recorded when it was written (`training.gate`);
+/// `None` for other kinds, unreadable files and files without one. A shell that installs a model for
+/// control refuses a recorded verdict that is not ready, unless its user asks for that model anyway:
+/// a model the gate rejected is never swapped in silently.
+pub fn recorded_gate(text: &str) -> Option<crate::delan::file::GateRecord> {
+    crate::delan::file::DelanFile::from_json(text).ok()?.training?.gate
+}
+
+/// The refusal of a model whose recorded gate verdict is not ready, as the shells word it (`how`:
+/// what the user can do to use it anyway, e.g. "pass --allow-rejected-model"), or `None` when the
+/// file may be installed.
+pub fn gate_refusal(text: &str, how: &str) -> Option<String> {
+    let g = recorded_gate(text)?;
+    (!g.is_ready()).then(|| {
+        format!("the quality gate rejected this model when it was trained ({}); {how}", g.message.trim_end_matches('.'))
+    })
+}
+
 /// States a loaded model is evaluated at before it is accepted: hanging, upright (the swing-up's
 /// target `q*`), and between, at rest and moving; the cart near the middle and the ends of its travel.
 fn probe_states(system: System) -> [([f64; 2], [f64; 2]); 6] {

@@ -15,6 +15,7 @@
 use super::config::{Architecture, EnergyClamp, FrictionConfig, JointFeature, LossWeights, TrainConfig};
 use super::data::Normalisation;
 use super::friction::Coefficients;
+use super::gate::{GateReport, Verdict};
 use super::loss::LossTerms;
 use super::net::Delan;
 use super::Real;
@@ -138,6 +139,43 @@ pub struct TrainingInfo {
     pub wall_time_s: Option<f64>,
     /// The full configuration.
     pub config: Option<TrainConfig>,
+    /// The quality gate's verdict on held-out data when the file was written (absent: not judged,
+    /// e.g. a file of an older version). Readers that install the model for control refuse a file
+    /// whose verdict is not `ready` unless the user asks for it ([`crate::any_model::recorded_gate`]).
+    pub gate: Option<GateRecord>,
+}
+
+/// The quality gate's verdict as a model file records it (`delan::gate`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GateRecord {
+    /// The verdict.
+    pub verdict: Verdict,
+    /// The verdict as the sentence the user saw, with what to do.
+    pub message: String,
+    /// The kinetic/potential energy ratio against the data (1 is right), if it could be measured.
+    pub energy_ratio: Option<f64>,
+    /// Held-out samples the gate judged on.
+    pub samples: usize,
+}
+
+impl GateRecord {
+    /// True when the gate accepted the model for the swing-up.
+    pub fn is_ready(&self) -> bool {
+        self.verdict == Verdict::Ready
+    }
+}
+
+impl From<&GateReport> for GateRecord {
+    fn from(r: &GateReport) -> Self {
+        Self {
+            verdict: r.verdict,
+            message: r.message.clone(),
+            // JSON has no NaN: an unmeasured ratio is left out rather than making the file unreadable.
+            energy_ratio: r.energy_ratio.is_finite().then_some(r.energy_ratio),
+            samples: r.samples,
+        }
+    }
 }
 
 /// A DeLaN model file (`kind: "delan"`).

@@ -421,6 +421,7 @@ impl Learner {
             data: Some(format!("{} s of exploration, seed {}", self.settings.record_s, self.settings.seed)),
             wall_time_s,
             config: Some(t.config().clone()),
+            gate: self.gate.as_ref().map(crate::delan::file::GateRecord::from),
         };
         Some(t.model_file(info))
     }

@@ -73,10 +73,18 @@ impl Lab {
     }
 
     /// Install a model file (SysID or DeLaN JSON, as `lab-native` writes and loads them) for the
-    /// current system; returns its kind. An analytic file is refused (the analytic model is fixed).
+    /// current system; returns its kind. An analytic file is refused (the analytic model is fixed), and
+    /// so is a DeLaN file whose recorded quality-gate verdict is not ready
+    /// ([`recorded_gate`](crate::any_model::recorded_gate)): the lab never swaps in a rejected model.
     pub fn install_model_file(&mut self, text: &str) -> Result<ModelKind, LabError> {
         let model = crate::any_model::load_model_file(text, self.setup.system)
             .map_err(|e| LabError::BadInput(e.to_string()))?;
+        if let Some(why) = crate::any_model::gate_refusal(
+            text,
+            "the lab does not install it (train longer or record more; `lab-native swingup --allow-rejected-model` runs it anyway)",
+        ) {
+            return Err(LabError::BadInput(why));
+        }
         let kind = model.kind();
         self.store(kind, Stored { model, file: text.to_string() }).map_err(|_| {
             LabError::BadInput(

@@ -225,3 +225,46 @@ fn replicas_train_bit_identically_to_one_sharded_trainer() {
     assert_eq!(last.unwrap().last, p.last);
     assert!(a.replica_receive(1, &[0.0; 3], Default::default()).is_err(), "a wrong-length gradient is an error");
 }
+
+#[test]
+fn regression_a_model_file_the_gate_rejected_is_never_installed() {
+    use lab_core::delan::file::{DelanFile, GateRecord, TrainingInfo};
+    use lab_core::lab::{Lab, Setup};
+    let (plant, data) = exploration(System::Furuta, 20.0, 2);
+    let mut trainer = trainer_on(&data, RecoveryConfig::default());
+    trainer.run(5, &mut Serial { shards: 1 });
+    // Real verdicts of the gate (the analytic model: ready; it with 4 % more kinetic energy: energy
+    // scale off; on 100 samples: not enough data, no ratio), recorded in a file of the trained network.
+    let thresholds = GateThresholds::default();
+    let ready = gate::assess(&plant.model, samples(&data), &thresholds);
+    let scaled = ScaledKinetic { inner: plant.model, factor: 1.04 };
+    let off = gate::assess(&scaled, samples(&data), &thresholds);
+    let few = gate::assess(&plant.model, &data.samples[..100], &thresholds);
+    assert_eq!(
+        (ready.verdict, off.verdict, few.verdict),
+        (Verdict::Ready, Verdict::EnergyScaleOff, Verdict::NotEnoughData)
+    );
+    let file = |gate: Option<&gate::GateReport>| {
+        trainer.model_file(TrainingInfo { gate: gate.map(GateRecord::from), ..TrainingInfo::default() }).to_json()
+    };
+    let mut lab = Lab::with_setup(Setup::for_system(System::Furuta)).unwrap();
+    for (report, installs) in [(None, true), (Some(&ready), true), (Some(&off), false), (Some(&few), false)] {
+        let text = file(report);
+        // The record survives the round trip, an unmeasured ratio included (JSON has no NaN).
+        let parsed = DelanFile::from_json(&text).expect("readable").training.and_then(|t| t.gate);
+        assert_eq!(parsed, report.map(GateRecord::from));
+        assert_eq!(lab_core::any_model::recorded_gate(&text), parsed);
+        match lab.install_model_file(&text) {
+            Ok(kind) => assert!(installs, "installed a file the gate rejected: {kind:?}"),
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(!installs, "refused a file the gate did not reject: {msg}");
+                let r = report.unwrap();
+                assert!(
+                    msg.contains("quality gate rejected") && msg.contains(r.message.trim_end_matches('.')),
+                    "{msg}"
+                );
+            }
+        }
+    }
+}

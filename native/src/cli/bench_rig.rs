@@ -74,6 +74,7 @@ pub fn run(args: Args) -> CliResult {
     let rig_args = RigArgs {
         system: SystemChoice::Fixed(args.system),
         model: ModelSpec::Analytic,
+        allow_rejected_model: false,
         gains: None,
         duration: Some(args.duration),
         voltage_limit: None,

@@ -3,7 +3,7 @@
 //! component and energy.
 
 use super::delan_io::{read_dataset, system_of};
-use super::model_file::{load_model, parse_model_spec};
+use super::model_file::{load_model, parse_model_spec, Rejected};
 use crate::error::{CliError, CliResult};
 use lab_core::delan::metrics::{self, Evaluation};
 use lab_core::sim::{PlantConfig, PlantMode};
@@ -43,7 +43,8 @@ pub fn run(args: Args) -> CliResult {
     }
     let system = args.system.or_else(|| system_of(&data)).unwrap_or(System::Furuta);
     let spec = parse_model_spec(&args.model).map_err(CliError::Usage)?;
-    let loaded = load_model(&spec, system, &PlantConfig::new(system, PlantMode::Ideal))?;
+    // Analysis measures any model, the ones the quality gate rejected included.
+    let loaded = load_model(&spec, system, &PlantConfig::new(system, PlantMode::Ideal), Rejected::Allow)?;
     let e = metrics::evaluate(loaded.model.as_ref(), &data, args.delta);
     if args.json {
         println!("{}", to_json(&args, &e));

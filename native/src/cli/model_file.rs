@@ -50,10 +50,22 @@ fn bad(path: &Path, message: impl Into<String>) -> CliError {
     CliError::BadFile { path: path.to_path_buf(), message: message.into() }
 }
 
+/// Whether a DeLaN file the quality gate rejected when it was trained may run (`training.gate` in the
+/// file, [`lab_core::any_model::recorded_gate`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Rejected {
+    /// Refuse it, saying why and how to run it anyway (the controllers: `swingup`, `rig`).
+    Refuse,
+    /// Run it as the user asked (`--allow-rejected-model`), with a warning on stderr.
+    AllowWithWarning,
+    /// Load it without comment (analysis: `eval` measures any model).
+    Allow,
+}
+
 /// Load the model `spec` names for a run on `plant` of `system`: the core's one model-file reader
 /// ([`lab_core::any_model::load_model_file`]: a file of another system, or a model that cannot run, is
-/// refused with the field or state that failed).
-pub fn load_model(spec: &ModelSpec, system: System, plant: &PlantConfig) -> CliResult<LoadedModel> {
+/// refused with the field or state that failed); a model the quality gate rejected as `rejected` says.
+pub fn load_model(spec: &ModelSpec, system: System, plant: &PlantConfig, rejected: Rejected) -> CliResult<LoadedModel> {
     let path = match spec {
         ModelSpec::Analytic => {
             return Ok(LoadedModel { name: "analytic".into(), kind: "analytic".into(), model: Box::new(plant.model) })
@@ -62,6 +74,21 @@ pub fn load_model(spec: &ModelSpec, system: System, plant: &PlantConfig) -> CliR
     };
     let text = crate::files::read_text(path, crate::files::MODEL_FILE_LIMIT)?;
     let model = lab_core::any_model::load_model_file(&text, system).map_err(|e| bad(path, with_system(e, system)))?;
+    match rejected {
+        Rejected::Refuse => {
+            if let Some(why) = lab_core::any_model::gate_refusal(&text, "pass --allow-rejected-model to run it anyway")
+            {
+                return Err(bad(path, why));
+            }
+        }
+        Rejected::AllowWithWarning => {
+            if let Some(why) = lab_core::any_model::gate_refusal(&text, "running it as asked (--allow-rejected-model)")
+            {
+                eprintln!("warning: {}: {why}", path.display());
+            }
+        }
+        Rejected::Allow => {}
+    }
     Ok(LoadedModel { name: path.display().to_string(), kind: model.kind().id().to_string(), model: Box::new(model) })
 }
 

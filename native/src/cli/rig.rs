@@ -3,7 +3,7 @@
 //! timing report. The loop itself is `crate::rig`; this module turns the command line into its options
 //! and prepares the models and gains before anything is sent to the device.
 
-use super::model_file::{load_model, parse_model_spec, ModelSpec};
+use super::model_file::{load_model, parse_model_spec, ModelSpec, Rejected};
 use crate::error::{CliError, CliResult};
 use crate::port::serial::DEFAULT_BAUD;
 use crate::rig::{parse_test_hook, Candidate, RigOptions, TestHook};
@@ -61,6 +61,10 @@ pub struct RigArgs {
     /// delan or analytic, as `swingup --model`).
     #[arg(long, default_value = "analytic", value_parser = parse_model_spec)]
     pub model: ModelSpec,
+    /// Run a DeLaN model file on the device even though the quality gate rejected it when it was
+    /// trained (without this flag such a model is refused before the link opens).
+    #[arg(long)]
+    pub allow_rejected_model: bool,
     /// Controller gains JSON laid over the system's defaults (as `swingup --gains`; `swingup
     /// --print-gains` shows the document). The rig's velocity-filter lag and one-tick delay
     /// compensation are the defaults here.
@@ -151,7 +155,8 @@ pub fn prepare(args: &RigArgs) -> CliResult<Vec<Candidate>> {
     let mut out = Vec::new();
     let mut errors = Vec::new();
     for s in systems {
-        match load_model(&args.model, s, &PlantConfig::ideal(s)) {
+        let rejected = if args.allow_rejected_model { Rejected::AllowWithWarning } else { Rejected::Refuse };
+        match load_model(&args.model, s, &PlantConfig::ideal(s), rejected) {
             Ok(m) => out.push(Candidate {
                 system: s,
                 model: m.model,

@@ -1,7 +1,7 @@
 //! `lab-native swingup`: swing-up-and-balance trials on the simulated rig (the paper's Table I).
 
 use super::common::{load_config, parse_mode, parse_system};
-use super::model_file::{load_model, parse_model_spec, ModelSpec};
+use super::model_file::{load_model, parse_model_spec, ModelSpec, Rejected};
 use crate::error::{CliError, CliResult};
 use crate::plot::{Figure, Panel, Series, Style};
 use lab_core::control::swingup;
@@ -28,6 +28,10 @@ pub struct Args {
     /// as written by `lab-native train`).
     #[arg(long, default_value = "analytic", value_parser = parse_model_spec)]
     model: ModelSpec,
+    /// Run a DeLaN model file even though the quality gate rejected it when it was trained (the file
+    /// records the verdict; without this flag such a model is refused).
+    #[arg(long)]
+    allow_rejected_model: bool,
     /// Number of trials.
     #[arg(long, default_value_t = 30)]
     trials: u32,
@@ -106,7 +110,8 @@ pub fn run(args: Args) -> CliResult {
         )));
     }
     let config = load_config(args.system, args.plant, args.params.as_deref())?;
-    let loaded = load_model(&args.model, args.system, &config)?;
+    let rejected = if args.allow_rejected_model { Rejected::AllowWithWarning } else { Rejected::Refuse };
+    let loaded = load_model(&args.model, args.system, &config, rejected)?;
 
     // Defaults of the system, the safety limits of this plant, the rig's feedback compensation, then
     // the user's file on top.

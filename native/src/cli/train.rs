@@ -4,7 +4,7 @@ use super::delan_io::{read_config, read_dataset, read_text, system_of, write_tex
 use crate::error::{CliError, CliResult};
 use crate::threads::Threads;
 use lab_core::delan::config::TrainConfig;
-use lab_core::delan::file::TrainingInfo;
+use lab_core::delan::file::{GateRecord, TrainingInfo};
 use lab_core::delan::gate::{self, GateReport, GateThresholds};
 use lab_core::delan::loss::LossTerms;
 use lab_core::delan::metrics;
@@ -252,6 +252,8 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
     bar.finish();
     let final_train = trainer.evaluate(false);
     let final_test = (n_test > 0).then(|| trainer.evaluate(true));
+    // The verdict on the final weights (the loop's last check judged them), recorded in the file.
+    let verdict = verdict.unwrap_or_else(|| gate::assess(&trainer.model(), &held_out, &thresholds));
     let info = TrainingInfo {
         steps: trainer.steps_done(),
         samples_seen: trainer.checkpoint().samples_seen,
@@ -267,6 +269,7 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
         }),
         wall_time_s: Some(wall),
         config: Some(trainer.config().clone()),
+        gate: Some(GateRecord::from(&verdict)),
     };
     let file = trainer.model_file(info);
     let json = file.to_json();
@@ -286,7 +289,6 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
         let text = serde_json::to_string(&trainer.checkpoint()).map_err(|e| CliError::Failed(e.to_string()))?;
         write_text(cp, &text)?;
     }
-    let verdict = verdict.unwrap_or_else(|| gate::assess(&trainer.model(), &held_out, &thresholds));
     if !args.quiet {
         if stopped_early {
             eprintln!(

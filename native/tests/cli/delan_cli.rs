@@ -138,3 +138,46 @@ fn delan_cli_errors_name_the_file_and_field() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.csv") && err.contains("line 3") && err.contains("q1"), "{err}");
 }
+
+#[test]
+fn delan_cli_swingup_refuses_a_model_the_gate_rejected_unless_asked() {
+    let d = dir("gate");
+    let data = data_with_truth(&d);
+    let model = d.join("model.json");
+    let out = run(bin().args(["train", "--steps", "30", "--seed", "4", "--data"]).arg(&data).arg("--out").arg(&model));
+    // `train` records the verdict it printed.
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    let message = v["training"]["gate"]["message"].as_str().expect("train records the gate's verdict").to_string();
+    assert!(String::from_utf8_lossy(&out.stderr).contains(&format!("quality gate: {message}")), "{message}");
+    // The same file with a rejecting verdict (as the gate words one).
+    v["training"]["gate"] = serde_json::json!({
+        "verdict": "energy_scale_off",
+        "message": "energy scale off by +4.0 %: train longer or record more",
+        "energy_ratio": 1.04,
+        "samples": 900
+    });
+    let rejected = d.join("rejected.json");
+    std::fs::write(&rejected, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let swingup = |extra: &[&str]| {
+        let mut c = bin();
+        c.args(["swingup", "--trials", "1", "--time-limit", "1", "--hold", "0.5", "--model"]).arg(&rejected).args(extra);
+        c.output().unwrap()
+    };
+    let refused = swingup(&[]);
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "a rejected model ran: {err}");
+    assert!(
+        err.contains("rejected.json")
+            && err.contains("quality gate rejected")
+            && err.contains("energy scale off by +4.0 %")
+            && err.contains("--allow-rejected-model"),
+        "{err}"
+    );
+    let asked = swingup(&["--allow-rejected-model"]);
+    let err = String::from_utf8_lossy(&asked.stderr);
+    assert!(asked.status.success(), "{err}");
+    assert!(err.contains("warning:") && err.contains("running it as asked"), "{err}");
+    // Analysis measures any model.
+    run(bin().args(["eval", "--json", "--model"]).arg(&rejected).arg("--data").arg(&data));
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -143,6 +143,8 @@ mod worker {
             wall_time_s: Some(job.wall_s),
             config: Some(job.trainer.config().clone()),
             data: Some("recorded in the browser lab".into()),
+            // The final file records the gate's verdict (a snapshot mid-training is not judged).
+            gate: if done { job.gate.as_ref().map(lab_core::delan::file::GateRecord::from) } else { None },
             ..TrainingInfo::default()
         };
         Response::Model {

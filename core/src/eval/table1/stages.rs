@@ -150,6 +150,8 @@ pub(super) fn training<E: Executor>(cell: &mut Cell, config: &Table1Config, exec
             data: Some(format!("table1 exploration, {} {} plant, seed {}", system.id(), plant.id(), config.seed)),
             wall_time_s: None,
             config: Some(trainer.config().clone()),
+            // Table I runs every model it trains, as the paper does; its cells are not gated.
+            gate: None,
         };
         cell.delan_summary = Some(DelanSummary {
             preprocessing: config.delan_data,
