@@ -9,7 +9,7 @@ fn bin() -> Command {
 }
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lab-native-bad-{name}-{}", std::process::id()));
+    let d = crate::scratch_root().join(format!("bad-{name}"));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d

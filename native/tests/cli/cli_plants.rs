@@ -12,7 +12,7 @@ fn lab(args: &[&str]) -> Output {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lab-native-cli-plants-{}", std::process::id()));
+    let dir = crate::scratch_root().join("plants");
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }
@@ -224,7 +224,7 @@ fn bad_arguments_give_a_clear_error_and_exit_code_2() {
 
 #[test]
 fn collect_writes_exploration_data_that_reads_back() {
-    let dir = std::env::temp_dir().join(format!("lab-collect-{}", std::process::id()));
+    let dir = crate::scratch_root().join("collect");
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("explore.csv");
     let status = Command::new(env!("CARGO_BIN_EXE_lab-native"))

@@ -13,7 +13,7 @@ fn lab(args: &[&str]) -> Output {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lab-native-cli-swingup-{}", std::process::id()));
+    let dir = crate::scratch_root().join("swingup");
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }

@@ -10,7 +10,7 @@ fn bin() -> Command {
 }
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lab-native-delan-{name}-{}", std::process::id()));
+    let d = crate::scratch_root().join(format!("delan-{name}"));
     std::fs::create_dir_all(&d).unwrap();
     d
 }
@@ -160,7 +160,9 @@ fn delan_cli_swingup_refuses_a_model_the_gate_rejected_unless_asked() {
     std::fs::write(&rejected, serde_json::to_string_pretty(&v).unwrap()).unwrap();
     let swingup = |extra: &[&str]| {
         let mut c = bin();
-        c.args(["swingup", "--trials", "1", "--time-limit", "1", "--hold", "0.5", "--model"]).arg(&rejected).args(extra);
+        c.args(["swingup", "--trials", "1", "--time-limit", "1", "--hold", "0.5", "--model"])
+            .arg(&rejected)
+            .args(extra);
         c.output().unwrap()
     };
     let refused = swingup(&[]);

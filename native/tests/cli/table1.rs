@@ -15,7 +15,7 @@ fn lab(args: &[&str]) -> Output {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("lab-native-table1-{}", std::process::id()));
+    let dir = crate::scratch_root().join("table1");
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
 }
