@@ -73,18 +73,28 @@ impl<'a, R: Real, const N: usize> ShardInput<'a, R, N> {
     }
 }
 
+/// Pairs per chunk of a shard. The batched passes run chunk by chunk (each chunk with its own `q*`
+/// row, one extra row in 65), so that a chunk's activations, tangents and adjoints (≈ 0.4 MB for the
+/// paper-sized network) stay in the core's L2 cache instead of streaming a whole shard's (≈ 1.6 MB for
+/// 256 pairs) through the L3: the products with four inputs or four outputs and the activation passes
+/// are bound by that traffic (BENCHMARKS.md, "DeLaN training"). The loss sums and the friction gradient
+/// accumulate in pair order across chunks, as in one pass; the network's gradient is summed chunk by
+/// chunk.
+pub const CHUNK_PAIRS: usize = 32;
+
+/// Running sums of a shard across its chunks.
+struct Sums<R: Real, const N: usize> {
+    inverse: f64,
+    forward: f64,
+    conservation: f64,
+    coherence: f64,
+    friction: [[R; N]; 4],
+}
+
 /// Compute one shard's loss sums and (if asked) gradient into `out`.
 pub fn shard_gradient<R: Real, const N: usize>(inp: &ShardInput<'_, R, N>, out: &mut ShardOutput<R>) {
-    let net = inp.net;
-    let lay = net.layout();
-    let m = lay.heads;
-    let mv = m - 1;
-    let d0 = net.input_width();
+    let lay = inp.net.layout();
     let npairs = inp.pairs.len();
-    let rows = 2 * npairs + 1;
-    let star = rows - 1;
-    out.ws.ensure(net, rows);
-    out.sums = LossSums::default();
     out.targets.clear();
     out.targets.resize(npairs, [R::ZERO; 2]);
     if inp.want_grad {
@@ -94,19 +104,72 @@ pub fn shard_gradient<R: Real, const N: usize>(inp: &ShardInput<'_, R, N>, out: 
             out.grad.iter_mut().for_each(|g| *g = R::ZERO);
         }
     }
+    let mut sums = Sums { inverse: 0.0, forward: 0.0, conservation: 0.0, coherence: 0.0, friction: [[R::ZERO; N]; 4] };
+    for (c, pairs) in inp.pairs.chunks(CHUNK_PAIRS).enumerate() {
+        let p0 = c * CHUNK_PAIRS;
+        let targets = &mut out.targets[p0..p0 + pairs.len()];
+        let frozen = inp.frozen_targets.map(|t| &t[p0..p0 + pairs.len()]);
+        chunk_gradient(inp, pairs, frozen, &mut out.ws, &mut out.grad, targets, &mut sums);
+    }
+    out.sums = LossSums {
+        inverse: sums.inverse,
+        forward: sums.forward,
+        energy_conservation: sums.conservation,
+        energy_coherence: sums.coherence,
+        samples: 2 * npairs as u64,
+        pairs: npairs as u64,
+    };
+    if inp.want_grad {
+        for (b, block) in sums.friction.iter().enumerate() {
+            for i in 0..N {
+                out.grad[lay.friction + b * N + i] += block[i];
+            }
+        }
+    }
+}
+
+/// One chunk of a shard (`pairs`, their targets): forward, per-sample loss and adjoints, backward
+/// (the network's gradient added to `grad`); the loss sums and the friction gradient into `sums`.
+fn chunk_gradient<R: Real, const N: usize>(
+    inp: &ShardInput<'_, R, N>,
+    pairs: &[u32],
+    frozen_targets: Option<&[[R; 2]]>,
+    ws: &mut Workspace<R>,
+    grad: &mut [R],
+    targets: &mut [[R; 2]],
+    sums: &mut Sums<R, N>,
+) {
+    let net = inp.net;
+    let lay = net.layout();
+    let m = lay.heads;
+    let mv = m - 1;
+    let d0 = net.input_width();
+    let npairs = pairs.len();
+    let rows = 2 * npairs + 1;
+    let star = rows - 1;
+    ws.ensure(net, rows);
     let data = inp.data;
-    for (p, &a) in inp.pairs.iter().enumerate() {
+    for (p, &a) in pairs.iter().enumerate() {
         for (r, i) in [(2 * p, a as usize), (2 * p + 1, a as usize + 1)] {
-            out.ws.set_input::<N>(d0, r, &data.phi[i * d0..(i + 1) * d0], &data.dphi[i * N * d0..(i + 1) * N * d0]);
+            ws.set_input::<N>(d0, r, &data.phi[i * d0..(i + 1) * d0], &data.dphi[i * N * d0..(i + 1) * N * d0]);
         }
     }
     {
-        let mut phi = vec![R::ZERO; d0];
-        let mut dphi = vec![R::ZERO; N * d0];
-        net.features(&net.clamp_q, &mut phi, &mut dphi);
-        out.ws.set_input::<N>(d0, star, &phi, &dphi);
+        let mut phi = [R::ZERO; 16];
+        let mut dphi = [R::ZERO; 16];
+        let mut phi_h = Vec::new();
+        let mut dphi_h = Vec::new();
+        let (phi, dphi): (&mut [R], &mut [R]) = if N * d0 <= 16 {
+            (&mut phi[..d0], &mut dphi[..N * d0])
+        } else {
+            phi_h.resize(d0, R::ZERO);
+            dphi_h.resize(N * d0, R::ZERO);
+            (&mut phi_h, &mut dphi_h)
+        };
+        net.features(&net.clamp_q, phi, dphi);
+        ws.set_input::<N>(d0, star, phi, dphi);
     }
-    net.forward_batch(inp.isa, &mut out.ws);
+    net.forward_batch(inp.isa, ws);
 
     let norm = net.normalisation();
     let w = inp.weights;
@@ -128,19 +191,16 @@ pub fn shard_gradient<R: Real, const N: usize>(inp: &ShardInput<'_, R, N>, out: 
     let fric_raw = &net.params()[lay.friction..];
     let fric = Prepared::<R, N>::new(fric_raw, net.friction_config(), &Scales::new(norm));
     let consts = net.consts;
-    let ws = &mut out.ws;
     if inp.want_grad {
-        ws.zbar.iter_mut().for_each(|v| *v = R::ZERO);
+        ws.zbar[..(N + 1) * rows * m].iter_mut().for_each(|v| *v = R::ZERO);
     }
     let mut vbar_star = R::ZERO;
-    let (mut s_inv, mut s_fwd, mut s_con, mut s_coh) = (0.0, 0.0, 0.0, 0.0);
-    let mut fgrad = [[R::ZERO; N]; 4];
     let (inv_ns, inv_np) = (R::ONE / ns, R::ONE / np);
     let k_inv: [R; N] = core::array::from_fn(|j| two * c_inv[j] * inv_ns);
     let k_fwd: [R; N] = core::array::from_fn(|j| two * c_fwd[j] * inv_ns);
     let k_con = two * c_con * inv_ns;
     let k_coh = two * c_coh * inv_np;
-    for (p, &a) in inp.pairs.iter().enumerate() {
+    for (p, &a) in pairs.iter().enumerate() {
         let mut target = [R::ZERO; 2];
         for slot in 0..2 {
             let row = 2 * p + slot;
@@ -152,21 +212,21 @@ pub fn shard_gradient<R: Real, const N: usize>(inp: &ShardInput<'_, R, N>, out: 
             let (tf, stribeck) = fric.force(dq);
             let f = sample_forward(&st, &tf, dq, ddq, tau);
             for j in 0..N {
-                s_inv += f.e_inv[j].to_f64() * f.e_inv[j].to_f64() * u_inv[j];
-                s_fwd += f.e_fwd[j].to_f64() * f.e_fwd[j].to_f64() * u_fwd[j];
+                sums.inverse += f.e_inv[j].to_f64() * f.e_inv[j].to_f64() * u_inv[j];
+                sums.forward += f.e_fwd[j].to_f64() * f.e_fwd[j].to_f64() * u_fwd[j];
             }
-            s_con += f.r_e.to_f64() * f.r_e.to_f64() * u_con;
+            sums.conservation += f.r_e.to_f64() * f.r_e.to_f64() * u_con;
             let (mut rb_t, mut rb_v) = (R::ZERO, R::ZERO);
             if slot == 0 {
                 let dt = data.dt[i];
-                target = match inp.frozen_targets {
+                target = match frozen_targets {
                     Some(t) => t[p],
                     None => [f.kinetic + f.kinetic_power * dt, st.v + f.potential_power * dt],
                 };
-                out.targets[p] = target;
+                targets[p] = target;
             } else {
                 let (rt, rv) = (f.kinetic - target[0], st.v - target[1]);
-                s_coh += (rt.to_f64() * rt.to_f64() + rv.to_f64() * rv.to_f64()) * u_coh;
+                sums.coherence += (rt.to_f64() * rt.to_f64() + rv.to_f64() * rv.to_f64()) * u_coh;
                 rb_t = k_coh * rt;
                 rb_v = k_coh * rv;
             }
@@ -182,26 +242,13 @@ pub fn shard_gradient<R: Real, const N: usize>(inp: &ShardInput<'_, R, N>, out: 
             assemble_backward(&consts, &st, zf, &bar.h, &bar.hk, &bar.g, bar.v, |s, j, v| {
                 zbar[(s * rows + row) * m + j] = v;
             });
-            fric.grad(dq, &stribeck, &bar.tf, &mut fgrad);
+            fric.grad(dq, &stribeck, &bar.tf, &mut sums.friction);
         }
     }
-    out.sums = LossSums {
-        inverse: s_inv,
-        forward: s_fwd,
-        energy_conservation: s_con,
-        energy_coherence: s_coh,
-        samples: 2 * npairs as u64,
-        pairs: npairs as u64,
-    };
     if inp.want_grad {
-        // V = s_V (v(q) − v(q*)) + E*: every V̄ also flows, negated, into v(q*).
+        // V = s_V (v(q) − v(q*)) + E*: every V̄ also flows, negated, into v(q*) (this chunk's row).
         ws.zbar[star * m + mv] = -consts.s_v * vbar_star;
-        for (b, block) in fgrad.iter().enumerate() {
-            for i in 0..N {
-                out.grad[lay.friction + b * N + i] += block[i];
-            }
-        }
-        net.backward_batch(inp.isa, ws, &mut out.grad);
+        net.backward_batch(inp.isa, ws, grad);
     }
 }
 

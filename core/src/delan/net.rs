@@ -615,20 +615,21 @@ impl<R: Real, const N: usize> Delan<R, N> {
             let w = &self.params[lay.weight[l]..lay.weight[l] + wi * wo];
             let bias = &self.params[lay.bias[l]..lay.bias[l] + wo];
             let (before, after) = ws.out.split_at_mut(l);
-            let input: &[R] = if l == 0 { &ws.x0 } else { &before[l - 1] };
-            let pre = &mut ws.pre[l];
+            let input: &[R] = if l == 0 { &ws.x0[..all * wi] } else { &before[l - 1][..all * wi] };
+            let pre = &mut ws.pre[l][..all * wo];
             kernels::gemm(isa, all, wo, wi, input, wi, 1, w, wo, pre, wo, false);
-            let out = &mut after[0];
+            let out = &mut after[0][..all * wo];
             let (pv, pt) = pre.split_at(rows * wo);
             let (ov, ot) = out.split_at_mut(rows * wo);
-            kernels::act_forward(isa, self.arch.activation, rows, wo, pv, bias, ov, &mut ws.d1[l], &mut ws.d2[l]);
-            kernels::act_tangents(isa, &ws.d1[l], pt, ot);
+            let (d1, d2) = (&mut ws.d1[l][..rows * wo], &mut ws.d2[l][..rows * wo]);
+            kernels::act_forward(isa, self.arch.activation, rows, wo, pv, bias, ov, d1, d2);
+            kernels::act_tangents(isa, d1, pt, ot);
         }
         let last = lay.last_width();
         let m = lay.heads;
         let hw = &self.params[lay.head_weight..lay.head_weight + m * last];
-        let h = &ws.out[lay.depth() - 1];
-        kernels::gemm_nt(isa, all, m, last, h, last, hw, last, &mut ws.z, m, false);
+        let h = &ws.out[lay.depth() - 1][..all * last];
+        kernels::gemm_nt(isa, all, m, last, h, last, hw, last, &mut ws.z[..all * m], m, false);
         let hb = &self.params[lay.head_bias..lay.head_bias + m];
         for r in 0..rows {
             for j in 0..m {
@@ -648,7 +649,8 @@ impl<R: Real, const N: usize> Delan<R, N> {
         let m = lay.heads;
         let Workspace { x0, pre, out, d1, d2, zbar, ga, gb, .. } = ws;
         // Heads: W̄_head += Z̄ᵀ · H (all streams), b̄_head += Σ_value-rows Z̄, H̄ = Z̄ · W_head.
-        let h = &out[depth - 1];
+        let h = &out[depth - 1][..all * last];
+        let zbar = &zbar[..all * m];
         {
             let gw = &mut grad[lay.head_weight..lay.head_weight + m * last];
             kernels::gemm(isa, m, last, all, zbar, 1, m, h, last, gw, last, true);
@@ -663,7 +665,8 @@ impl<R: Real, const N: usize> Delan<R, N> {
         for l in (0..depth).rev() {
             let (wi, wo) = (lay.widths[l], lay.widths[l + 1]);
             let g = &mut ga[..all * wo];
-            kernels::act_backward(isa, N, &pre[l], &d1[l], &d2[l], g);
+            let (d1, d2) = (&d1[l][..rows * wo], &d2[l][..rows * wo]);
+            kernels::act_backward(isa, N, &pre[l][..all * wo], d1, d2, g);
             let gbias = &mut grad[lay.bias[l]..lay.bias[l] + wo];
             for r in 0..rows {
                 let gr = &g[r * wo..(r + 1) * wo];
@@ -671,7 +674,7 @@ impl<R: Real, const N: usize> Delan<R, N> {
                     gbias[j] += gr[j];
                 }
             }
-            let input: &[R] = if l == 0 { x0 } else { &out[l - 1] };
+            let input: &[R] = if l == 0 { &x0[..all * wi] } else { &out[l - 1][..all * wi] };
             {
                 let gw = &mut grad[lay.weight[l]..lay.weight[l] + wi * wo];
                 kernels::gemm(isa, wi, wo, all, input, 1, wi, g, wo, gw, wo, true);
@@ -693,10 +696,12 @@ pub(crate) fn inverse_softplus(y: f64) -> f64 {
     }
 }
 
-/// Buffers of one batched forward/backward pass over `rows` configurations (reused across steps).
+/// Buffers of one batched forward/backward pass over `rows` configurations (reused across steps and
+/// chunks: sized for `capacity` rows, any `rows ≤ capacity` use them without reallocating).
 #[derive(Clone, Debug, Default)]
 pub struct Workspace<R: Real> {
     pub(crate) rows: usize,
+    pub(crate) capacity: usize,
     pub(crate) x0: Vec<R>,
     pub(crate) pre: Vec<Vec<R>>,
     pub(crate) out: Vec<Vec<R>>,
@@ -709,19 +714,22 @@ pub struct Workspace<R: Real> {
 }
 
 impl<R: Real> Workspace<R> {
-    /// Size the buffers for `rows` configurations of `net` (no-op if already so).
+    /// Size the buffers for `rows` configurations of `net` (no reallocation if they hold that many).
     pub fn ensure<const N: usize>(&mut self, net: &Delan<R, N>, rows: usize) {
         let lay = &net.layout;
         let s = N + 1;
         let depth = lay.depth();
         let wmax = lay.widths.iter().copied().max().unwrap_or(1);
-        if self.rows == rows && self.pre.len() == depth && self.x0.len() == s * rows * lay.widths[0] {
-            let same = (0..depth).all(|l| self.pre[l].len() == s * rows * lay.widths[l + 1]);
-            if same && self.z.len() == s * rows * lay.heads && self.ga.len() == s * rows * wmax {
+        let cap = self.capacity;
+        if cap >= rows && self.pre.len() == depth && self.x0.len() == s * cap * lay.widths[0] {
+            let same = (0..depth).all(|l| self.pre[l].len() == s * cap * lay.widths[l + 1]);
+            if same && self.z.len() == s * cap * lay.heads && self.ga.len() == s * cap * wmax {
+                self.rows = rows;
                 return;
             }
         }
         self.rows = rows;
+        self.capacity = rows;
         self.x0 = vec![R::ZERO; s * rows * lay.widths[0]];
         self.pre = (0..depth).map(|l| vec![R::ZERO; s * rows * lay.widths[l + 1]]).collect();
         self.out = self.pre.clone();

@@ -190,6 +190,53 @@ lab_testkit::lab_test! {
         }
     }
 
+    fn delan_grad_a_shard_in_chunks_equals_its_pairs_one_by_one() {
+        // A shard of more pairs than one chunk (two whole chunks and a ragged one) against the sum of
+        // one-pair shards (each a single chunk): gradient, loss sums and coherence targets.
+        use lab_core::delan::grad::{shard_gradient, ShardInput, ShardOutput, CHUNK_PAIRS};
+        let n = 2 * CHUNK_PAIRS + 11;
+        let data = delan_common::random_dataset::<2>(2 * n + 2, 23);
+        let m = net(&data, &arch(vec![], vec![16, 16], Activation::Softplus), 24);
+        let set = TrainSet::new(&m, &data, &Split::all(&data).train);
+        let pairs: Vec<u32> = set.pairs().iter().copied().take(n).collect();
+        assert_eq!(pairs.len(), n, "enough pairs");
+        let w = LossWeights { weight_decay: 0.0, ..LossWeights::default() };
+        let mut whole = ShardOutput::default();
+        shard_gradient(&ShardInput::new(&m, &set, &pairs, &w), &mut whole);
+        let mut sum = vec![0.0; whole.grad.len()];
+        let mut losses = [0.0; 4];
+        for (p, pair) in pairs.chunks(1).enumerate() {
+            let mut inp = ShardInput::new(&m, &set, pair, &w);
+            inp.batch_samples = 2 * n;
+            inp.batch_pairs = n;
+            let mut one = ShardOutput::default();
+            shard_gradient(&inp, &mut one);
+            for (s, g) in sum.iter_mut().zip(&one.grad) {
+                *s += g;
+            }
+            let l = one.sums;
+            for (a, b) in losses.iter_mut().zip([l.inverse, l.forward, l.energy_conservation, l.energy_coherence]) {
+                *a += b;
+            }
+            assert_eq!(one.targets[0], whole.targets[p], "coherence target of pair {p}");
+        }
+        let gmax = whole.grad.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+        assert!(gmax > 0.0);
+        for (i, (a, b)) in whole.grad.iter().zip(&sum).enumerate() {
+            assert_close(&format!("∂L/∂θ[{i}]"), *a, *b, 1e-12 * gmax, 1e-10);
+        }
+        let l = whole.sums;
+        for (what, a, b) in [
+            ("inverse", l.inverse, losses[0]),
+            ("forward", l.forward, losses[1]),
+            ("conservation", l.energy_conservation, losses[2]),
+            ("coherence", l.energy_coherence, losses[3]),
+        ] {
+            assert_close(what, a, b, 1e-12 * b.abs(), 1e-12);
+        }
+        assert_eq!((l.samples, l.pairs), (2 * n as u64, n as u64));
+    }
+
     fn delan_grad_f32_network_agrees_with_f64() {
         let data = delan_common::random_dataset::<2>(24, 31);
         let m64 = net(&data, &arch(vec![], vec![64, 64], Activation::Softplus), 32);
