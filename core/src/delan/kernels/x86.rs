@@ -330,74 +330,46 @@ pub(crate) fn detect() -> u8 {
     }
 }
 
-/// [`lanes::peak`] on AVX2 + FMA (`f32`); returns the checksum and the operations done.
-///
-/// # Safety
-/// The CPU must support AVX2 and FMA.
-#[target_feature(enable = "avx2,fma")]
-pub(crate) unsafe fn peak_avx2(iters: usize, x: &[f32; 3]) -> (f32, u64) {
-    // SAFETY: the feature is enabled on this function.
-    (unsafe { lanes::peak::<Avx2F32>(iters, x) }, iters as u64 * lanes::peak_flops_per_iter::<Avx2F32>())
-}
-
-/// [`lanes::peak`] on AVX-512 (`f32`); returns the checksum and the operations done.
-///
-/// # Safety
-/// The CPU must support AVX-512 F.
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx2,fma")]
-pub(crate) unsafe fn peak_avx512(iters: usize, x: &[f32; 3]) -> (f32, u64) {
-    // SAFETY: the feature is enabled on this function.
-    (unsafe { lanes::peak::<Avx512F32>(iters, x) }, iters as u64 * lanes::peak_flops_per_iter::<Avx512F32>())
-}
-
-/// [`lanes::adam`] on AVX2 (`f32` or `f64` by `R`); returns how many elements it did.
-///
-/// # Safety
-/// The CPU must support AVX2; the pointers must satisfy [`lanes::adam`].
-#[target_feature(enable = "avx2,fma")]
-pub(crate) unsafe fn adam_avx2<R: Real>(
-    n: usize,
-    k: &lanes::AdamStep<R>,
-    g: *const R,
-    m: *mut R,
-    v: *mut R,
-    vmax: *mut R,
-    p: *mut R,
-) -> usize {
-    // SAFETY: forwarded; the element type is matched by name before the casts.
-    unsafe {
-        if super::is_f32::<R>() {
-            let k: &lanes::AdamStep<f32> = &*(k as *const lanes::AdamStep<R>).cast();
-            lanes::adam::<Avx2F32>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
-        } else {
-            let k: &lanes::AdamStep<f64> = &*(k as *const lanes::AdamStep<R>).cast();
-            lanes::adam::<Avx2F64>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
+macro_rules! step_wrappers {
+    ($feat:literal, $peak:ident, $adam:ident, $l32:ty, $l64:ty) => {
+        /// [`lanes::peak`] on this instruction set (`f32`); returns the checksum and the operations done.
+        ///
+        /// # Safety
+        /// The CPU must support the feature.
+        #[target_feature(enable = $feat)]
+        pub(crate) unsafe fn $peak(iters: usize, x: &[f32; 3]) -> (f32, u64) {
+            // SAFETY: the feature is enabled on this function.
+            (unsafe { lanes::peak::<$l32>(iters, x) }, iters as u64 * lanes::peak_flops_per_iter::<$l32>())
         }
-    }
+
+        /// [`lanes::adam`] on this instruction set (`f32` or `f64` by `R`); returns how many elements
+        /// it did.
+        ///
+        /// # Safety
+        /// The CPU must support the feature; the pointers must satisfy [`lanes::adam`].
+        #[target_feature(enable = $feat)]
+        pub(crate) unsafe fn $adam<R: Real>(
+            n: usize,
+            k: &lanes::AdamStep<R>,
+            g: *const R,
+            m: *mut R,
+            v: *mut R,
+            vmax: *mut R,
+            p: *mut R,
+        ) -> usize {
+            // SAFETY: forwarded; the element type is matched by name before the casts.
+            unsafe {
+                if super::is_f32::<R>() {
+                    let k: &lanes::AdamStep<f32> = &*(k as *const lanes::AdamStep<R>).cast();
+                    lanes::adam::<$l32>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
+                } else {
+                    let k: &lanes::AdamStep<f64> = &*(k as *const lanes::AdamStep<R>).cast();
+                    lanes::adam::<$l64>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
+                }
+            }
+        }
+    };
 }
 
-/// [`lanes::adam`] on AVX-512 (`f32` or `f64` by `R`); returns how many elements it did.
-///
-/// # Safety
-/// The CPU must support AVX-512 F; the pointers must satisfy [`lanes::adam`].
-#[target_feature(enable = "avx512f,avx512dq,avx512vl,avx512bw,avx2,fma")]
-pub(crate) unsafe fn adam_avx512<R: Real>(
-    n: usize,
-    k: &lanes::AdamStep<R>,
-    g: *const R,
-    m: *mut R,
-    v: *mut R,
-    vmax: *mut R,
-    p: *mut R,
-) -> usize {
-    // SAFETY: forwarded; the element type is matched by name before the casts.
-    unsafe {
-        if super::is_f32::<R>() {
-            let k: &lanes::AdamStep<f32> = &*(k as *const lanes::AdamStep<R>).cast();
-            lanes::adam::<Avx512F32>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
-        } else {
-            let k: &lanes::AdamStep<f64> = &*(k as *const lanes::AdamStep<R>).cast();
-            lanes::adam::<Avx512F64>(n, k, g.cast(), m.cast(), v.cast(), vmax.cast(), p.cast())
-        }
-    }
-}
+step_wrappers!("avx2,fma", peak_avx2, adam_avx2, Avx2F32, Avx2F64);
+step_wrappers!("avx512f,avx512dq,avx512vl,avx512bw,avx2,fma", peak_avx512, adam_avx512, Avx512F32, Avx512F64);
