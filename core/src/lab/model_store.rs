@@ -81,7 +81,7 @@ impl Lab {
             .map_err(|e| LabError::BadInput(e.to_string()))?;
         if let Some(why) = crate::any_model::gate_refusal(
             text,
-            "the lab does not install it (train longer or record more; `lab-native swingup --allow-rejected-model` runs it anyway)",
+            "not installed (`lab-native swingup --allow-rejected-model` runs it anyway)",
         ) {
             return Err(LabError::BadInput(why));
         }
