@@ -105,11 +105,18 @@ pub fn shard_gradient<R: Real, const N: usize>(inp: &ShardInput<'_, R, N>, out: 
         }
     }
     let mut sums = Sums { inverse: 0.0, forward: 0.0, conservation: 0.0, coherence: 0.0, friction: [[R::ZERO; N]; 4] };
+    // The features of `q*`, whose row ends every chunk.
+    let d0 = inp.net.input_width();
+    let mut star = vec![R::ZERO; (N + 1) * d0];
+    {
+        let (phi, dphi) = star.split_at_mut(d0);
+        inp.net.features(&inp.net.clamp_q, phi, dphi);
+    }
     for (c, pairs) in inp.pairs.chunks(CHUNK_PAIRS).enumerate() {
         let p0 = c * CHUNK_PAIRS;
         let targets = &mut out.targets[p0..p0 + pairs.len()];
         let frozen = inp.frozen_targets.map(|t| &t[p0..p0 + pairs.len()]);
-        chunk_gradient(inp, pairs, frozen, &mut out.ws, &mut out.grad, targets, &mut sums);
+        chunk_gradient(inp, pairs, frozen, &star, &mut out.ws, &mut out.grad, targets, &mut sums);
     }
     out.sums = LossSums {
         inverse: sums.inverse,
@@ -128,12 +135,15 @@ pub fn shard_gradient<R: Real, const N: usize>(inp: &ShardInput<'_, R, N>, out: 
     }
 }
 
-/// One chunk of a shard (`pairs`, their targets): forward, per-sample loss and adjoints, backward
-/// (the network's gradient added to `grad`); the loss sums and the friction gradient into `sums`.
+/// One chunk of a shard (`pairs`, their targets; `star`: the features `[φ ; ∂φ/∂q]` of `q*`): forward,
+/// per-sample loss and adjoints, backward (the network's gradient added to `grad`); the loss sums and
+/// the friction gradient into `sums`.
+#[allow(clippy::too_many_arguments)]
 fn chunk_gradient<R: Real, const N: usize>(
     inp: &ShardInput<'_, R, N>,
     pairs: &[u32],
     frozen_targets: Option<&[[R; 2]]>,
+    star_features: &[R],
     ws: &mut Workspace<R>,
     grad: &mut [R],
     targets: &mut [[R; 2]],
@@ -154,21 +164,7 @@ fn chunk_gradient<R: Real, const N: usize>(
             ws.set_input::<N>(d0, r, &data.phi[i * d0..(i + 1) * d0], &data.dphi[i * N * d0..(i + 1) * N * d0]);
         }
     }
-    {
-        let mut phi = [R::ZERO; 16];
-        let mut dphi = [R::ZERO; 16];
-        let mut phi_h = Vec::new();
-        let mut dphi_h = Vec::new();
-        let (phi, dphi): (&mut [R], &mut [R]) = if N * d0 <= 16 {
-            (&mut phi[..d0], &mut dphi[..N * d0])
-        } else {
-            phi_h.resize(d0, R::ZERO);
-            dphi_h.resize(N * d0, R::ZERO);
-            (&mut phi_h, &mut dphi_h)
-        };
-        net.features(&net.clamp_q, phi, dphi);
-        ws.set_input::<N>(d0, star, phi, dphi);
-    }
+    ws.set_input::<N>(d0, star, &star_features[..d0], &star_features[d0..]);
     net.forward_batch(inp.isa, ws);
 
     let norm = net.normalisation();

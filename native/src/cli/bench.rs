@@ -50,6 +50,59 @@ pub struct Args {
     /// Limit the kernels to an instruction set (scalar, avx2, avx512) to compare them.
     #[arg(long)]
     isa: Option<String>,
+    /// Instead: time each matrix product of a training step alone at its shape, for `ROWS` rows of the
+    /// three streams (one thread, best of five; default one chunk of a shard, 3 × (2·32 + 1) = 195;
+    /// 3075 is a whole unchunked batch of 512).
+    #[arg(long, value_name = "ROWS", num_args = 0..=1, default_missing_value = "195")]
+    products: Option<usize>,
+}
+
+/// `bench --products ROWS`: each product of the paper-sized network's step alone, `f32`.
+fn time_products(isa: Isa, rows: usize, json: bool) -> CliResult {
+    if rows == 0 {
+        return Err(CliError::Usage("--products: ROWS must be positive".into()));
+    }
+    // (what, m, n, k, rsa, csa, rsb): `C (m × n) = A · B`, A(i, p) = a[i·rsa + p·csa].
+    let shapes = [
+        ("forward layer 1 (k = 4)", rows, 64, 4, 4, 1, 64),
+        ("forward layer 2", rows, 64, 64, 64, 1, 64),
+        ("backward head weights (m = 4)", 4, 64, rows, 1, 4, 64),
+        ("backward head input adjoint (k = 4)", rows, 64, 4, 4, 1, 64),
+        ("backward layer 2 weights", 64, 64, rows, 1, 64, 64),
+        ("backward layer 2 input adjoint", rows, 64, 64, 64, 1, 64),
+        ("backward layer 1 weights (m = 4)", 4, 64, rows, 1, 4, 64),
+    ];
+    let mut out = Vec::new();
+    for (what, m, n, k, rsa, csa, rsb) in shapes {
+        let a = vec![0.5f32; (m - 1) * rsa + (k - 1) * csa + 1];
+        let b = vec![0.25f32; (k - 1) * rsb + n];
+        let mut c = vec![0.0f32; m * n];
+        let reps = ((2e8 / (m * n * k) as f64) as usize).max(3);
+        let mut best = f64::MAX;
+        for _ in 0..5 {
+            let t = Instant::now();
+            for _ in 0..reps {
+                kernels::gemm(isa, m, n, k, &a, rsa, csa, &b, rsb, &mut c, n, true);
+            }
+            best = best.min(t.elapsed().as_secs_f64() / reps as f64);
+        }
+        std::hint::black_box(&c);
+        let gflops = 2.0 * (m * n * k) as f64 / best / 1e9;
+        if !json {
+            println!("  {what:38} {m:>5} × {n:>3} × {k:>5}  {:>8.1} µs  {gflops:>6.1} GFLOP/s", best * 1e6);
+        }
+        out.push(serde_json::json!({ "product": what, "m": m, "n": n, "k": k, "us": best * 1e6, "gflops": gflops }));
+    }
+    let peak = multiply_add_peak(isa, 1);
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "isa": isa.name(), "rows": rows, "products": out, "fma_peak_gflops_1thread": peak })
+        );
+    } else {
+        println!("  the f32 multiply-add peak of one thread: {peak:.1} GFLOP/s (kernels {})", isa.name());
+    }
+    Ok(())
 }
 
 /// Run `bench`.
@@ -66,17 +119,35 @@ pub fn run(args: Args) -> CliResult {
         return Err(CliError::Usage("--steps and --evals must be positive".into()));
     }
     let isa = kernels::best();
+    if let Some(rows) = args.products {
+        return time_products(isa, rows, args.json);
+    }
+    // Samples/s, the last loss, the 5th percentile of the step times (µs: the machine's undisturbed
+    // speed, when the VM's other tenants move the mean) and the products' FLOP per sample.
     let time_training = |threads: usize| {
         let mut b = TrainBench::new(0);
         let mut exec = Threads::new(threads);
         b.run_with(10, &mut exec);
+        let mut steps_us = Vec::with_capacity(args.steps as usize);
+        let mut loss = f64::NAN;
         let t0 = Instant::now();
-        let loss = b.run_with(args.steps, &mut exec);
+        for _ in 0..args.steps {
+            let t = Instant::now();
+            loss = b.run_with(1, &mut exec);
+            steps_us.push(t.elapsed().as_secs_f64() * 1e6);
+        }
         let dt = t0.elapsed().as_secs_f64();
-        ((args.steps as f64) * b.samples_per_step() as f64 / dt, loss)
+        steps_us.sort_by(f64::total_cmp);
+        let p5 = steps_us[steps_us.len() / 20];
+        ((args.steps as f64) * b.samples_per_step() as f64 / dt, loss, p5, b.product_flops_per_sample() as f64)
     };
-    let (sps, loss) = time_training(args.threads);
-    let (sps1, _) = if args.threads == 1 { (sps, loss) } else { time_training(1) };
+    let (sps, loss, p5, flops) = time_training(args.threads);
+    let (sps1, p5_1) = if args.threads == 1 {
+        (sps, p5)
+    } else {
+        let (s, _, p, _) = time_training(1);
+        (s, p)
+    };
     let e = EvalBench::new(0);
     let mut sink = e.run(1000);
     let t0 = Instant::now();
@@ -87,14 +158,15 @@ pub fn run(args: Args) -> CliResult {
     let eval_f32_us = t1.elapsed().as_secs_f64() * 1e6 / args.evals as f64;
     std::hint::black_box(sink);
     let peak1 = multiply_add_peak(isa, 1);
-    let peak = multiply_add_peak(isa, args.threads);
-    let flops = TrainBench::new(0).product_flops_per_sample() as f64;
+    let peak = if args.threads == 1 { peak1 } else { multiply_add_peak(isa, args.threads) };
     let products_gflops = sps * flops / 1e9;
     let vector = isa != Isa::Scalar;
     if args.json {
         let out = serde_json::json!({
             "train_samples_per_s": sps.round(),
             "train_samples_per_s_1thread": sps1.round(),
+            "train_step_us_p5": (p5 * 10.0).round() / 10.0,
+            "train_step_us_p5_1thread": (p5_1 * 10.0).round() / 10.0,
             "eval_us_per_state": (eval_us * 1000.0).round() / 1000.0,
             "eval_f32_us_per_state": (eval_f32_us * 1000.0).round() / 1000.0,
             "threads": args.threads,
@@ -114,20 +186,23 @@ pub fn run(args: Args) -> CliResult {
         println!("{out}");
     } else {
         println!("DeLaN bench (2 DoF, 2×64 softplus, batch 512, f32 training, f64 eval, kernels {})", isa.name());
-        println!("  training:   {:>10.0} samples/s on {} thread(s) ({:.0} on 1)", sps, args.threads, sps1);
+        println!(
+            "  training:   {:>10.0} samples/s on {} thread(s) ({:.0} on 1); step p5 {:.0} µs ({:.0} on 1)",
+            sps, args.threads, sps1, p5, p5_1
+        );
         println!("  evaluation: {:>10.3} µs per state (H, c, g, V, T)", eval_us);
         println!("  evaluation: {:>10.3} µs per state with the network in f32 (for comparison)", eval_f32_us);
         if vector {
             println!(
-            "  roofline:   the products ({:.1} kFLOP per sample) ran at {:.1} GFLOP/s, {:.0} % of the {:.1} GFLOP/s \
-             f32 multiply-add peak of {} thread(s) ({:.1} on 1)",
-            flops / 1e3,
-            products_gflops,
-            100.0 * products_gflops / peak,
-            peak,
-            args.threads,
-            peak1
-        );
+                "  roofline:   the products ({:.1} kFLOP per sample) ran at {:.1} GFLOP/s, {:.0} % of the {:.1} \
+                 GFLOP/s f32 multiply-add peak of {} thread(s) ({:.1} on 1)",
+                flops / 1e3,
+                products_gflops,
+                100.0 * products_gflops / peak,
+                peak,
+                args.threads,
+                peak1
+            );
         }
     }
     Ok(())

@@ -90,6 +90,13 @@ fn delan_cli_bench_prints_the_figures_as_json() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert!(v["train_samples_per_s"].as_f64().unwrap() > 0.0, "{v}");
     assert!(v["eval_us_per_state"].as_f64().unwrap() > 0.0, "{v}");
+    assert!(v["train_step_us_p5"].as_f64().unwrap() > 0.0 && v["product_flop_per_sample"] == 81408.0, "{v}");
+    // Each product of a step alone, at a given number of rows.
+    let out = run(bin().args(["bench", "--json", "--products", "12"]));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let products = v["products"].as_array().unwrap();
+    assert_eq!(products.len(), 7, "{v}");
+    assert!(products.iter().all(|p| p["gflops"].as_f64().unwrap() > 0.0), "{v}");
 }
 
 #[test]

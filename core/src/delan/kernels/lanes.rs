@@ -40,51 +40,12 @@ pub(crate) trait Lanes: Copy {
 /// Rows of `B` consumed per pass (keeps a `KC × 64` panel of `B` in L1 for the long products).
 const KC: usize = 128;
 
-/// One `MR × (NR·W)` block of `C = A · B` over `kc` products.
+/// One `MR × (NR·W)` block of `C = A · B` over `kc` products. Per product, either the `NR` vectors of
+/// `B` first and one broadcast of `A` at a time (`FEW = false`: `MR × NR` accumulators, `NR` vectors and
+/// one broadcast live), or, for at most three rows, the `MR` broadcasts first and one vector of `B` at a
+/// time (`FEW = true`: sixteen registers for `3 × 4` on AVX2, twelve chains of multiply-adds).
 #[inline(always)]
-unsafe fn block<V: Lanes, const MR: usize, const NR: usize>(
-    kc: usize,
-    a: *const V::E,
-    rsa: usize,
-    csa: usize,
-    b: *const V::E,
-    rsb: usize,
-    c: *mut V::E,
-    rsc: usize,
-    accumulate: bool,
-) {
-    // SAFETY (whole function): the caller guarantees every address formed below is in bounds.
-    unsafe {
-        let mut acc = [[V::zero(); NR]; MR];
-        for p in 0..kc {
-            let bp = b.add(p * rsb);
-            let mut bv = [V::zero(); NR];
-            for j in 0..NR {
-                bv[j] = V::load(bp.add(j * V::W));
-            }
-            let ap = a.add(p * csa);
-            for i in 0..MR {
-                let av = V::splat(ap.add(i * rsa));
-                for j in 0..NR {
-                    acc[i][j] = V::mul_add(av, bv[j], acc[i][j]);
-                }
-            }
-        }
-        for i in 0..MR {
-            for j in 0..NR {
-                let cp = c.add(i * rsc + j * V::W);
-                let v = if accumulate { V::add(V::load(cp), acc[i][j]) } else { acc[i][j] };
-                V::store(cp, v);
-            }
-        }
-    }
-}
-
-/// [`block`] for at most three rows: the rows' broadcasts first, then one column vector of `B` at a
-/// time (`3 × NR` accumulators, three broadcasts and one `B` vector live: sixteen registers for
-/// `NR = 4` on AVX2).
-#[inline(always)]
-unsafe fn block_few<V: Lanes, const MR: usize, const NR: usize>(
+unsafe fn block<V: Lanes, const MR: usize, const NR: usize, const FEW: bool>(
     kc: usize,
     a: *const V::E,
     rsa: usize,
@@ -101,14 +62,27 @@ unsafe fn block_few<V: Lanes, const MR: usize, const NR: usize>(
         for p in 0..kc {
             let bp = b.add(p * rsb);
             let ap = a.add(p * csa);
-            let mut av = [V::zero(); MR];
-            for i in 0..MR {
-                av[i] = V::splat(ap.add(i * rsa));
-            }
-            for j in 0..NR {
-                let bv = V::load(bp.add(j * V::W));
+            if FEW {
+                let mut av = [V::zero(); MR];
                 for i in 0..MR {
-                    acc[i][j] = V::mul_add(av[i], bv, acc[i][j]);
+                    av[i] = V::splat(ap.add(i * rsa));
+                }
+                for j in 0..NR {
+                    let bv = V::load(bp.add(j * V::W));
+                    for i in 0..MR {
+                        acc[i][j] = V::mul_add(av[i], bv, acc[i][j]);
+                    }
+                }
+            } else {
+                let mut bv = [V::zero(); NR];
+                for j in 0..NR {
+                    bv[j] = V::load(bp.add(j * V::W));
+                }
+                for i in 0..MR {
+                    let av = V::splat(ap.add(i * rsa));
+                    for j in 0..NR {
+                        acc[i][j] = V::mul_add(av, bv[j], acc[i][j]);
+                    }
                 }
             }
         }
@@ -122,7 +96,7 @@ unsafe fn block_few<V: Lanes, const MR: usize, const NR: usize>(
     }
 }
 
-/// Rows `0..m ≤ 3` of one column strip of width `NR·W`, in [`block_few`] tiles.
+/// Rows `0..m ≤ 3` of one column strip of width `NR·W`, in one broadcasts-first [`block`].
 #[inline(always)]
 unsafe fn strip_few<V: Lanes, const NR: usize>(
     m: usize,
@@ -139,9 +113,9 @@ unsafe fn strip_few<V: Lanes, const NR: usize>(
     // SAFETY: forwarded from the caller; row offsets stay below `m`.
     unsafe {
         match m {
-            3 => block_few::<V, 3, NR>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
-            2 => block_few::<V, 2, NR>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
-            _ => block_few::<V, 1, NR>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
+            3 => block::<V, 3, NR, true>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
+            2 => block::<V, 2, NR, true>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
+            _ => block::<V, 1, NR, true>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
         }
     }
 }
@@ -164,17 +138,17 @@ unsafe fn strip<V: Lanes, const MR: usize, const NR: usize>(
     unsafe {
         let mut i = 0;
         while i + MR <= m {
-            block::<V, MR, NR>(kc, a.add(i * rsa), rsa, csa, b, rsb, c.add(i * rsc), rsc, accumulate);
+            block::<V, MR, NR, false>(kc, a.add(i * rsa), rsa, csa, b, rsb, c.add(i * rsc), rsc, accumulate);
             i += MR;
         }
         if MR > 3 {
             while i + 3 <= m {
-                block::<V, 3, NR>(kc, a.add(i * rsa), rsa, csa, b, rsb, c.add(i * rsc), rsc, accumulate);
+                block::<V, 3, NR, false>(kc, a.add(i * rsa), rsa, csa, b, rsb, c.add(i * rsc), rsc, accumulate);
                 i += 3;
             }
         }
         while i < m {
-            block::<V, 1, NR>(kc, a.add(i * rsa), rsa, csa, b, rsb, c.add(i * rsc), rsc, accumulate);
+            block::<V, 1, NR, false>(kc, a.add(i * rsa), rsa, csa, b, rsb, c.add(i * rsc), rsc, accumulate);
             i += 1;
         }
     }
