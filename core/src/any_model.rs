@@ -253,7 +253,7 @@ fn parse_model_file(text: &str, system: System) -> Result<AnyModel, ModelFileErr
         Some(ModelKind::Delan) => {
             let file = crate::delan::file::DelanFile::from_json(text).map_err(|e| bad("", e.to_string()))?;
             check_system(file.system().map_err(|e| bad("", e.to_string()))?)?;
-            let model = file.to_model::<f64, 2>().map_err(|e| bad("", e.to_string()))?;
+            let model = file.to_model::<f32, 2>().map_err(|e| bad("", e.to_string()))?;
             Ok(AnyModel::Delan(Box::new(model)))
         }
         None => {

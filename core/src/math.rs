@@ -86,10 +86,18 @@ pub fn powf(x: f64, y: f64) -> f64 {
     }
 }
 
-/// Sine and cosine together.
+/// Sine and cosine together: with `libm`, one argument reduction for both (the same bits as
+/// [`sin`] and [`cos`] called apart).
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    (sin(x), cos(x))
+    #[cfg(feature = "libm")]
+    {
+        libm::sincos(x)
+    }
+    #[cfg(not(feature = "libm"))]
+    {
+        (sin(x), cos(x))
+    }
 }
 
 /// Wrap an angle to `(−π, π]`.

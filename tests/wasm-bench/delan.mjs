@@ -15,6 +15,10 @@ ev.run(1000);
 t0 = performance.now();
 const sink = ev.run(evals);
 const evalS = (performance.now() - t0) / 1000;
+ev.run_f64(1000);
+t0 = performance.now();
+const sink64 = ev.run_f64(evals);
+const eval64S = (performance.now() - t0) / 1000;
 // The multiply-add peak of this thread (register-only loop, ≈ 0.25 s after a short calibration).
 let t1 = performance.now();
 delan_multiply_add_peak(1 << 20);
@@ -28,7 +32,8 @@ const productsGflops = samplesPerS * train.product_flops_per_sample() / 1e9;
 console.log(JSON.stringify({
   benchmark: 'delan (wasm, node ' + process.version + ', 1 thread)', kernels: delan_kernels(), steps,
   batch: train.samples_per_step(), train_samples_per_s: Math.round(samplesPerS),
-  eval_us_per_state: Math.round(evalS / evals * 1e9) / 1000, final_loss: loss, checksum: sink,
+  eval_us_per_state: Math.round(evalS / evals * 1e9) / 1000,
+  eval_f64_us_per_state: Math.round(eval64S / evals * 1e9) / 1000, final_loss: loss, checksum: sink + sink64,
   product_flop_per_sample: train.product_flops_per_sample(),
   products_gflops: Math.round(productsGflops * 10) / 10, multiply_add_peak_gflops: Math.round(peakGflops * 10) / 10,
   products_share_of_peak: Math.round(productsGflops / peakGflops * 1000) / 1000,

@@ -71,7 +71,9 @@ pub fn run(args: &[String]) -> Result<(), String> {
     let native = native.to_string_lossy().into_owned();
     let mut results: Vec<(&str, Option<String>)> = Vec::new();
 
-    // The JAX anchor first and last, so a change of machine load shows.
+    // The JAX anchor first and last, so a change of machine load shows. Pinned: the anchor's figures
+    // in BENCHMARKS.md were measured with this version.
+    const JAX_PIN: &str = "jax[cpu]==0.10.2";
     let anchor = root.join("../shared/bench/delan_jax.py");
     let jax = |tb: &Toolbox| -> Option<String> {
         if !anchor.exists() {
@@ -80,8 +82,8 @@ pub fn run(args: &[String]) -> Result<(), String> {
         }
         let has_jax = tb.command("python3").args(["-c", "import jax"]).status().is_ok_and(|s| s.success());
         if !has_jax {
-            println!("\n==> installing jax (CPU) from PyPI for the anchor");
-            let _ = tb.command("python3").args(["-m", "pip", "install", "--quiet", "jax"]).status();
+            println!("\n==> installing {JAX_PIN} from PyPI for the anchor");
+            let _ = tb.command("python3").args(["-m", "pip", "install", "--quiet", JAX_PIN]).status();
         }
         run_json(
             tb,

@@ -101,7 +101,7 @@ impl TrainBench {
 #[derive(Clone, Debug)]
 pub struct EvalBench {
     model: DelanModel<2>,
-    model32: super::Delan<f32, 2>,
+    model64: super::Delan<f64, 2>,
     states: Vec<State<2>>,
 }
 
@@ -119,16 +119,17 @@ impl EvalBench {
             })
             .collect();
         let model = t.trainer.model();
-        Self { model32: model.cast(), model, states }
+        Self { model64: model.cast(), model, states }
     }
 
-    /// [`run`](Self::run) with the network evaluated in `f32` (what the evaluation would cost if the
-    /// controllers used the training precision; the lab's controllers evaluate in `f64`).
-    pub fn run_f32(&self, m: usize) -> f64 {
-        self.checksum(&self.model32, m)
+    /// [`run`](Self::run) with the network evaluated in `f64` (for comparison: the controllers
+    /// evaluate it in `f32`, the precision it is trained in, see [`DelanModel`]).
+    pub fn run_f64(&self, m: usize) -> f64 {
+        self.checksum(&self.model64, m)
     }
 
-    /// Evaluate `m` states; returns a checksum (so the work cannot be optimised away).
+    /// Evaluate `m` states as the controllers do; returns a checksum (so the work cannot be
+    /// optimised away).
     pub fn run(&self, m: usize) -> f64 {
         self.checksum(&self.model, m)
     }

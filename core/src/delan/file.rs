@@ -403,6 +403,18 @@ impl DelanFile {
             check_len(&format!("friction.raw.{name}"), v, N)?;
             params[lay.friction + k * N..lay.friction + (k + 1) * N].copy_from_slice(v);
         }
+        // A weight finite in the file but beyond the range of the precision the network is
+        // evaluated in (`f32` for the controllers) is named here, not reported as "not finite".
+        if let Some(i) = params.iter().position(|v| v.is_finite() && !R::from_f64(*v).is_finite()) {
+            return Err(field_error(
+                "weights",
+                format!(
+                    "parameter {i} ({:e}) is outside the range of the {}-bit network",
+                    params[i],
+                    8 * size_of::<R>()
+                ),
+            ));
+        }
         let params = params.into_iter().map(R::from_f64).collect();
         Ok(Delan::from_parts(&self.architecture, &self.energy_clamp, &self.friction.config, &norm, Some(params))?)
     }
@@ -429,7 +441,8 @@ pub fn system_of_features(features: &[JointFeature]) -> System {
     }
 }
 
-/// Load a DeLaN model (`f64`) from model-file text.
-pub fn load_model<const N: usize>(text: &str) -> Result<Delan<f64, N>, FileError> {
+/// Load a DeLaN model in the controllers' precision ([`DelanModel`](super::DelanModel)) from
+/// model-file text; [`DelanFile::to_model`] gives either precision.
+pub fn load_model<const N: usize>(text: &str) -> Result<super::DelanModel<N>, FileError> {
     DelanFile::from_json(text)?.to_model()
 }

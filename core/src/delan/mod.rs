@@ -55,8 +55,11 @@ pub mod train;
 pub use net::Delan;
 pub use real::Real;
 
-/// The DeLaN model the controllers use: the network evaluated in `f64`.
-pub type DelanModel<const N: usize> = Delan<f64, N>;
+/// The DeLaN model the controllers use: the network (and `H`, `∂H/∂q`, `V`, `g` assembled from its
+/// outputs) evaluated in `f32`, the precision it is trained in (and the JAX anchor's); what is built
+/// on those (Coriolis terms, energies, the controllers) runs in `f64`. `Delan<f64, N>` stays for the
+/// finite-difference and gradient checks.
+pub type DelanModel<const N: usize> = Delan<f32, N>;
 
 /// Something about a DeLaN configuration, data set, model file or checkpoint is wrong: the field
 /// (`architecture.hidden[1]`, `weights.layers[0].bias`) and what.

@@ -547,7 +547,8 @@ impl<R: Real, const N: usize> Delan<R, N> {
         let d0 = lay.widths[0];
         let wmax = lay.widths[1..].iter().copied().max().unwrap_or(1);
         let need = s * d0 + 2 * s * wmax + 2 * wmax;
-        let mut stack = [R::ZERO; 768];
+        // Room for the paper's 64-wide layers with two tangents (3·4 + 2·3·64 + 2·64 = 524).
+        let mut stack = [R::ZERO; 528];
         let mut heap = Vec::new();
         let buf: &mut [R] = if need <= stack.len() {
             &mut stack[..need]

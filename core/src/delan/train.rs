@@ -598,7 +598,7 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         &self.net
     }
 
-    /// The current model in `f64`, ready for the controllers.
+    /// The current model in the controllers' precision ([`DelanModel`]).
     pub fn model(&self) -> DelanModel<N> {
         self.net.cast()
     }

@@ -76,8 +76,12 @@ lab_testkit::lab_test! {
 
     fn regression_a_model_that_loads_but_cannot_run_is_refused() {
         let mut f = furuta_file();
-        // Finite weights whose evaluation overflows.
+        // A weight finite in the file but beyond the network's f32 range: named as such.
         f.weights.head.bias[0] = 1e300;
+        let e = load_model_file(&f.to_json(), System::Furuta).unwrap_err();
+        assert!(e.to_string().contains("weights") && e.to_string().contains("range"), "{e}");
+        // Weights the network holds whose evaluation overflows.
+        f.weights.head.bias[0] = 1e30;
         let e = load_model_file(&f.to_json(), System::Furuta).unwrap_err();
         assert!(e.to_string().contains("cannot run"), "{e}");
         let mut lab = Lab::new();

@@ -123,12 +123,13 @@ lab_testkit::lab_test! {
         let model = t.model();
         let text = t.model_file(Default::default()).to_json();
         let back = file::load_model::<2>(&text).unwrap();
-        let back32 = DelanFile::from_json(&text).unwrap().to_model::<f32, 2>().unwrap();
+        let back64 = DelanFile::from_json(&text).unwrap().to_model::<f64, 2>().unwrap();
+        let model64 = t.net().cast::<f64>();
         for q in [[0.0, 0.0], [0.4, -2.5], [-1.0, 3.0]] {
-            assert_eq!(back.config_terms(&q), model.config_terms(&q), "f64 bit-identical");
+            assert_eq!(back.config_terms(&q), model.config_terms(&q), "the controllers' model bit-identical");
             assert_eq!(back.friction(&q, &[0.5, -2.0]), model.friction(&q, &[0.5, -2.0]));
-            let (a, b) = (back32.config_terms(&q), t.net().config_terms(&q));
-            assert_eq!(a, b, "f32 bit-identical to the trained network");
+            assert_eq!(back.config_terms(&q), t.net().config_terms(&q), "bit-identical to the trained network");
+            assert_eq!(back64.config_terms(&q), model64.config_terms(&q), "f64 bit-identical");
         }
         assert!(text.contains("\"kind\": \"delan\""));
         let env = file::read_envelope(&text).unwrap();

@@ -149,13 +149,25 @@ pub fn run(args: Args) -> CliResult {
         (s, p)
     };
     let e = EvalBench::new(0);
-    let mut sink = e.run(1000);
-    let t0 = Instant::now();
-    sink += e.run(args.evals);
-    let eval_us = t0.elapsed().as_secs_f64() * 1e6 / args.evals as f64;
-    let t1 = Instant::now();
-    sink += e.run_f32(args.evals);
-    let eval_f32_us = t1.elapsed().as_secs_f64() * 1e6 / args.evals as f64;
+    // The two precisions in alternating blocks, each figure the median block: drifts of the machine
+    // (clock, other tenants) reach both alike, and neither runs first on a cold core.
+    let mut sink = e.run(1000) + e.run_f64(1000);
+    let blocks = 11;
+    let per_block = (args.evals / blocks).max(1);
+    let (mut t32, mut t64) = (Vec::with_capacity(blocks), Vec::with_capacity(blocks));
+    for _ in 0..blocks {
+        let t0 = Instant::now();
+        sink += e.run(per_block);
+        t32.push(t0.elapsed().as_secs_f64() * 1e6 / per_block as f64);
+        let t1 = Instant::now();
+        sink += e.run_f64(per_block);
+        t64.push(t1.elapsed().as_secs_f64() * 1e6 / per_block as f64);
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (eval_us, eval_f64_us) = (median(t32), median(t64));
     std::hint::black_box(sink);
     let peak1 = multiply_add_peak(isa, 1);
     let peak = if args.threads == 1 { peak1 } else { multiply_add_peak(isa, args.threads) };
@@ -168,7 +180,7 @@ pub fn run(args: Args) -> CliResult {
             "train_step_us_p5": (p5 * 10.0).round() / 10.0,
             "train_step_us_p5_1thread": (p5_1 * 10.0).round() / 10.0,
             "eval_us_per_state": (eval_us * 1000.0).round() / 1000.0,
-            "eval_f32_us_per_state": (eval_f32_us * 1000.0).round() / 1000.0,
+            "eval_f64_us_per_state": (eval_f64_us * 1000.0).round() / 1000.0,
             "threads": args.threads,
             "isa": isa.name(),
             "batch": 512,
@@ -185,13 +197,19 @@ pub fn run(args: Args) -> CliResult {
         });
         println!("{out}");
     } else {
-        println!("DeLaN bench (2 DoF, 2×64 softplus, batch 512, f32 training, f64 eval, kernels {})", isa.name());
+        println!(
+            "DeLaN bench (2 DoF, 2×64 softplus, batch 512, f32 training and network evaluation, kernels {})",
+            isa.name()
+        );
         println!(
             "  training:   {:>10.0} samples/s on {} thread(s) ({:.0} on 1); step p5 {:.0} µs ({:.0} on 1)",
             sps, args.threads, sps1, p5, p5_1
         );
-        println!("  evaluation: {:>10.3} µs per state (H, c, g, V, T)", eval_us);
-        println!("  evaluation: {:>10.3} µs per state with the network in f32 (for comparison)", eval_f32_us);
+        println!(
+            "  evaluation: {:>10.3} µs per state (H, c, g, V, T; the controllers' model, network in f32)",
+            eval_us
+        );
+        println!("  evaluation: {:>10.3} µs per state with the network in f64 (for comparison)", eval_f64_us);
         if vector {
             println!(
                 "  roofline:   the products ({:.1} kFLOP per sample) ran at {:.1} GFLOP/s, {:.0} % of the {:.1} \

@@ -82,6 +82,10 @@ struct Host {
     decoder: Decoder,
     clock: Instant,
     sent: Vec<Command>,
+    /// States the link accepted in the handshake's last read, after `Connected`: `read` returns them
+    /// first, so a test sees every State the link counted (else a frame lost just after the
+    /// handshake is a missed period the test cannot account for).
+    pending: Vec<Input>,
 }
 
 enum Input {
@@ -98,7 +102,7 @@ impl Host {
             .expect("open the emulator's pty");
         let clock = Instant::now();
         let link = HostLink::new(config, 0x5A5A, 0);
-        let mut host = Self { port, link, decoder: Decoder::new(), clock, sent: Vec::new() };
+        let mut host = Self { port, link, decoder: Decoder::new(), clock, sent: Vec::new(), pending: Vec::new() };
         let t0 = Instant::now();
         loop {
             assert!(t0.elapsed() < Duration::from_secs(10), "no handshake: {:?}", host.link.phase());
@@ -111,8 +115,11 @@ impl Host {
             let rs: Vec<_> = host.decoder.feed(&buf[..n]).collect();
             let mut connected = false;
             for f in rs.into_iter().flatten() {
-                if let LinkEvent::Connected(_) = host.link.on_frame(&f, now) {
-                    connected = true;
+                match host.link.on_frame(&f, now) {
+                    LinkEvent::Connected(_) => connected = true,
+                    LinkEvent::State(s) => host.pending.push(Input::State(s)),
+                    LinkEvent::SafeStop(f) => host.pending.push(Input::Stopped(f)),
+                    _ => {}
                 }
             }
             if connected {
@@ -127,7 +134,7 @@ impl Host {
 
     /// Read what is there (up to the read timeout) and return what the link made of it.
     fn read(&mut self) -> Vec<Input> {
-        let mut out = Vec::new();
+        let mut out = std::mem::take(&mut self.pending);
         if let Some(f) = self.link.poll(self.now()).stopped {
             out.push(Input::Stopped(f));
         }

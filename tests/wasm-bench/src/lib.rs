@@ -52,7 +52,8 @@ pub fn delan_multiply_add_peak(iters: u32) -> f64 {
     flops as f64
 }
 
-/// Single-state evaluations of the paper-sized DeLaN model (`H`, `c`, `g`, `V`, `T` in `f64`).
+/// Single-state evaluations of the paper-sized DeLaN model (`H`, `c`, `g`, `V`, `T`; the network in
+/// `f32` as the controllers evaluate it, or in `f64` for comparison).
 #[wasm_bindgen]
 pub struct DelanEval(lab_core::delan::bench::EvalBench);
 
@@ -63,9 +64,13 @@ impl DelanEval {
     pub fn new(seed: u32) -> DelanEval {
         DelanEval(lab_core::delan::bench::EvalBench::new(u64::from(seed)))
     }
-    /// Evaluate `m` states; returns a checksum.
+    /// Evaluate `m` states as the controllers do; returns a checksum.
     pub fn run(&self, m: u32) -> f64 {
         self.0.run(m as usize)
+    }
+    /// Evaluate `m` states with the network in `f64`; returns a checksum.
+    pub fn run_f64(&self, m: u32) -> f64 {
+        self.0.run_f64(m as usize)
     }
 }
 
