@@ -9,6 +9,7 @@
 
 use super::config::FrictionConfig;
 use super::data::Normalisation;
+use super::lanewise::Lanewise;
 use super::Real;
 use crate::model::serde_arrays;
 use serde::{Deserialize, Serialize};
@@ -113,48 +114,48 @@ impl<R: Real, const N: usize> Prepared<R, N> {
         p
     }
 
-    /// The friction force at `q̇`, and the Stribeck factors `exp(−q̇²/ν)` the gradient reuses.
+    /// The friction force at `q̇`, and the Stribeck factors `exp(−q̇²/ν)` the gradient reuses (one
+    /// sample or a pack of them).
     #[inline(always)]
-    pub(crate) fn force(&self, dq: &[R; N]) -> ([R; N], [R; N]) {
-        let mut tf = [R::ZERO; N];
-        let mut e = [R::ZERO; N];
+    pub(crate) fn force<T: Lanewise<Elem = R>>(&self, dq: &[T; N]) -> ([T; N], [T; N]) {
+        let z0 = T::lw_lit(0.0);
+        let mut tf = [z0; N];
+        let mut e = [z0; N];
         for i in 0..N {
             let v = dq[i];
             let sgn = sign(v);
             if self.stribeck {
-                e[i] = R::exp_nonpos(-(v * v) * self.inv_nu[i]);
+                e[i] = (-(v * v) * T::lw_splat(self.inv_nu[i])).lw_exp_nonpos();
             }
-            tf[i] = -(self.cv[i] + self.cs[i] * e[i]) * sgn - self.d[i] * v;
+            tf[i] = -(T::lw_splat(self.cv[i]) + T::lw_splat(self.cs[i]) * e[i]) * sgn - T::lw_splat(self.d[i]) * v;
         }
         (tf, e)
     }
 
-    /// Add `Σ_i τ̄_f,i ∂τ_f,i/∂θ` to the raw parameters' gradient `g` (blocks: Coulomb, Stribeck,
-    /// Stribeck velocity, viscous).
+    /// `τ̄_f,i ∂τ_f,i/∂θ` of one sample (or pack) per raw parameter (blocks: Coulomb, Stribeck,
+    /// Stribeck velocity, viscous): the gradient takes minus their sum over samples.
     #[inline(always)]
-    pub(crate) fn grad(&self, dq: &[R; N], e: &[R; N], tbar: &[R; N], g: &mut [[R; N]; 4]) {
+    pub(crate) fn grad_terms<T: Lanewise<Elem = R>>(&self, dq: &[T; N], e: &[T; N], tbar: &[T; N]) -> [[T; N]; 4] {
+        let mut g = [[T::lw_lit(0.0); N]; 4];
         for i in 0..N {
             let (v, tb) = (dq[i], tbar[i]);
             let sgn = sign(v);
-            g[0][i] -= tb * sgn * self.dcv[i];
-            g[1][i] -= tb * e[i] * sgn * self.dcs[i];
+            g[0][i] = tb * sgn * T::lw_splat(self.dcv[i]);
+            g[1][i] = tb * e[i] * sgn * T::lw_splat(self.dcs[i]);
             // ∂e/∂ν = e q̇² / ν²
-            let de_dnu = e[i] * v * v * self.inv_nu[i] * self.inv_nu[i];
-            g[2][i] -= tb * self.cs[i] * sgn * de_dnu * self.dnu[i];
-            g[3][i] -= tb * v * self.dd[i];
+            let inv_nu = T::lw_splat(self.inv_nu[i]);
+            let de_dnu = e[i] * v * v * inv_nu * inv_nu;
+            g[2][i] = tb * T::lw_splat(self.cs[i]) * sgn * de_dnu * T::lw_splat(self.dnu[i]);
+            g[3][i] = tb * v * T::lw_splat(self.dd[i]);
         }
+        g
     }
 }
 
 #[inline(always)]
-fn sign<R: Real>(v: R) -> R {
-    if v > R::ZERO {
-        R::ONE
-    } else if v < R::ZERO {
-        -R::ONE
-    } else {
-        R::ZERO
-    }
+fn sign<T: Lanewise>(v: T) -> T {
+    let z0 = T::lw_lit(0.0);
+    T::lw_select(v.lw_gt(z0), T::lw_lit(1.0), T::lw_select(v.lw_lt(z0), T::lw_lit(-1.0), z0))
 }
 
 /// The coefficient scales in precision `R`.

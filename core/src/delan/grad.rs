@@ -13,8 +13,9 @@ use super::config::LossWeights;
 use super::data::TrainSet;
 use super::friction::{Prepared, Scales};
 use super::kernels::{self, Isa};
+use super::lanewise::{Lanewise, Pack, PACK};
 use super::loss::{sample_backward, sample_forward, LossSums};
-use super::net::{assemble, assemble_backward, Delan, Workspace};
+use super::net::{assemble, assemble_backward, Consts, Delan, Workspace};
 use super::Real;
 use alloc::vec;
 use alloc::vec::Vec;
@@ -54,6 +55,9 @@ pub struct ShardInput<'a, R: Real, const N: usize> {
     pub want_grad: bool,
     /// Instruction set for the kernels.
     pub isa: Isa,
+    /// Run the per-sample mechanics over packs of samples, one per SIMD lane (the default), or one
+    /// sample at a time — the reference the packed path is tested against bit for bit.
+    pub packed: bool,
 }
 
 impl<'a, R: Real, const N: usize> ShardInput<'a, R, N> {
@@ -69,6 +73,7 @@ impl<'a, R: Real, const N: usize> ShardInput<'a, R, N> {
             frozen_targets: None,
             want_grad: true,
             isa: kernels::current(),
+            packed: true,
         }
     }
 }
@@ -186,65 +191,166 @@ fn chunk_gradient<R: Real, const N: usize>(
 
     let fric_raw = &net.params()[lay.friction..];
     let fric = Prepared::<R, N>::new(fric_raw, net.friction_config(), &Scales::new(norm));
-    let consts = net.consts;
     if inp.want_grad {
         ws.zbar[..(N + 1) * rows * m].iter_mut().for_each(|v| *v = R::ZERO);
     }
-    let mut vbar_star = R::ZERO;
     let (inv_ns, inv_np) = (R::ONE / ns, R::ONE / np);
-    let k_inv: [R; N] = core::array::from_fn(|j| two * c_inv[j] * inv_ns);
-    let k_fwd: [R; N] = core::array::from_fn(|j| two * c_fwd[j] * inv_ns);
-    let k_con = two * c_con * inv_ns;
-    let k_coh = two * c_coh * inv_np;
-    for (p, &a) in pairs.iter().enumerate() {
-        let mut target = [R::ZERO; 2];
-        for slot in 0..2 {
-            let row = 2 * p + slot;
-            let i = a as usize + slot;
-            let z = &ws.z;
-            let zf = |s: usize, j: usize| z[(s * rows + row) * m + j];
-            let st = assemble(&consts, zf);
-            let (dq, ddq, tau) = (&data.dq[i], &data.ddq[i], &data.tau[i]);
-            let (tf, stribeck) = fric.force(dq);
-            let f = sample_forward(&st, &tf, dq, ddq, tau);
-            for j in 0..N {
-                sums.inverse += f.e_inv[j].to_f64() * f.e_inv[j].to_f64() * u_inv[j];
-                sums.forward += f.e_fwd[j].to_f64() * f.e_fwd[j].to_f64() * u_fwd[j];
-            }
-            sums.conservation += f.r_e.to_f64() * f.r_e.to_f64() * u_con;
-            let (mut rb_t, mut rb_v) = (R::ZERO, R::ZERO);
-            if slot == 0 {
-                let dt = data.dt[i];
-                target = match frozen_targets {
-                    Some(t) => t[p],
-                    None => [f.kinetic + f.kinetic_power * dt, st.v + f.potential_power * dt],
-                };
-                targets[p] = target;
-            } else {
-                let (rt, rv) = (f.kinetic - target[0], st.v - target[1]);
-                sums.coherence += (rt.to_f64() * rt.to_f64() + rv.to_f64() * rv.to_f64()) * u_coh;
-                rb_t = k_coh * rt;
-                rb_v = k_coh * rv;
-            }
-            if !inp.want_grad {
-                continue;
-            }
-            let eb_inv: [R; N] = core::array::from_fn(|j| k_inv[j] * f.e_inv[j]);
-            let eb_fwd: [R; N] = core::array::from_fn(|j| k_fwd[j] * f.e_fwd[j]);
-            let rb_e = k_con * f.r_e;
-            let bar = sample_backward(&f, dq, ddq, &eb_inv, &eb_fwd, rb_e, rb_t, rb_v);
-            vbar_star += bar.v;
-            let zbar = &mut ws.zbar;
-            assemble_backward(&consts, &st, zf, &bar.h, &bar.hk, &bar.g, bar.v, |s, j, v| {
-                zbar[(s * rows + row) * m + j] = v;
-            });
-            fric.grad(dq, &stribeck, &bar.tf, &mut sums.friction);
-        }
-    }
+    let mech = Mechanics {
+        consts: &net.consts,
+        fric: &fric,
+        data,
+        pairs,
+        frozen_targets,
+        targets,
+        sums,
+        z: &ws.z,
+        zbar: &mut ws.zbar,
+        rows,
+        m,
+        want_grad: inp.want_grad,
+        k_inv: core::array::from_fn(|j| two * c_inv[j] * inv_ns),
+        k_fwd: core::array::from_fn(|j| two * c_fwd[j] * inv_ns),
+        k_con: two * c_con * inv_ns,
+        k_coh: two * c_coh * inv_np,
+        u_inv,
+        u_fwd,
+        u_con,
+        u_coh,
+        vbar_star: R::ZERO,
+    };
+    let vbar_star = if inp.packed {
+        let mut k = Packed::<_, N, PACK>(mech);
+        kernels::run_kernel(inp.isa, &mut k);
+        k.0.vbar_star
+    } else {
+        let mut k = Packed::<_, N, 1>(mech);
+        kernels::run_kernel(inp.isa, &mut k);
+        k.0.vbar_star
+    };
     if inp.want_grad {
         // V = s_V (v(q) − v(q*)) + E*: every V̄ also flows, negated, into v(q*) (this chunk's row).
-        ws.zbar[star * m + mv] = -consts.s_v * vbar_star;
+        ws.zbar[star * m + mv] = -net.consts.s_v * vbar_star;
         net.backward_batch(inp.isa, ws, grad);
+    }
+}
+
+/// The per-sample mechanics of one chunk — assembly of `H`, `∂H/∂q`, `V`, `g` from the head
+/// outputs, the friction prior, the loss terms and their adjoints back to the head outputs — run by
+/// [`Packed`].
+struct Mechanics<'a, R: Real, const N: usize> {
+    consts: &'a Consts<R, N>,
+    fric: &'a Prepared<R, N>,
+    data: &'a TrainSet<R, N>,
+    pairs: &'a [u32],
+    frozen_targets: Option<&'a [[R; 2]]>,
+    targets: &'a mut [[R; 2]],
+    sums: &'a mut Sums<R, N>,
+    /// The heads' outputs, `z[(s · rows + row) · m + j]`.
+    z: &'a [R],
+    /// Their adjoints, same layout.
+    zbar: &'a mut [R],
+    rows: usize,
+    m: usize,
+    want_grad: bool,
+    /// Adjoint factors `2 c / count` and loss factors `1 / scale²` per term.
+    k_inv: [R; N],
+    k_fwd: [R; N],
+    k_con: R,
+    k_coh: R,
+    u_inv: [f64; N],
+    u_fwd: [f64; N],
+    u_con: f64,
+    u_coh: f64,
+    /// `Σ V̄` over the chunk's rows (flows into `v(q*)`).
+    vbar_star: R,
+}
+
+/// [`Mechanics`] over [`Pack`]s of `W` rows (`W / 2` consecutive pairs, or one row for `W = 1`) at
+/// once, the loss sums, targets, `V̄(q*)` and friction gradient accumulated lane by lane in row order
+/// (the bits of one row at a time).
+struct Packed<'a, R: Real, const N: usize, const W: usize>(Mechanics<'a, R, N>);
+
+impl<R: Real, const N: usize, const W: usize> kernels::Kernel for Packed<'_, R, N, W> {
+    #[inline(always)]
+    fn run(&mut self) {
+        let rows = 2 * self.0.pairs.len();
+        for r0 in (0..rows).step_by(W) {
+            self.0.pack::<W>(r0, (rows - r0).min(W));
+        }
+    }
+}
+
+impl<R: Real, const N: usize> Mechanics<'_, R, N> {
+    /// Rows `r0 ..` (`valid` of them; the pack's other lanes repeat its first row and are dropped).
+    #[inline(always)]
+    fn pack<const W: usize>(&mut self, r0: usize, valid: usize) {
+        type P<R, const W: usize> = Pack<R, W>;
+        let (rows, m, data) = (self.rows, self.m, self.data);
+        let row: [usize; W] = core::array::from_fn(|l| r0 + if l < valid { l } else { 0 });
+        let sample: [usize; W] = core::array::from_fn(|l| self.pairs[row[l] / 2] as usize + row[l] % 2);
+        let gather = |v: &[[R; N]]| -> [P<R, W>; N] {
+            core::array::from_fn(|k| Pack(core::array::from_fn(|l| v[sample[l]][k])))
+        };
+        let (dq, ddq, tau) = (gather(&data.dq), gather(&data.ddq), gather(&data.tau));
+        let z = self.z;
+        let zf = |s: usize, j: usize| -> P<R, W> { Pack(core::array::from_fn(|l| z[(s * rows + row[l]) * m + j])) };
+        let st = assemble(self.consts, zf);
+        let (tf, stribeck) = self.fric.force(&dq);
+        let f = sample_forward(&st, &tf, &dq, &ddq, &tau);
+
+        let sums = &mut *self.sums;
+        let mut rb_t = [R::ZERO; W];
+        let mut rb_v = [R::ZERO; W];
+        for l in 0..valid {
+            for j in 0..N {
+                let (ei, ef) = (f.e_inv[j].lane(l).to_f64(), f.e_fwd[j].lane(l).to_f64());
+                sums.inverse += ei * ei * self.u_inv[j];
+                sums.forward += ef * ef * self.u_fwd[j];
+            }
+            let re = f.r_e.lane(l).to_f64();
+            sums.conservation += re * re * self.u_con;
+            let p = row[l] / 2;
+            if row[l] % 2 == 0 {
+                let dt = data.dt[sample[l]];
+                self.targets[p] = match self.frozen_targets {
+                    Some(t) => t[p],
+                    None => [
+                        f.kinetic.lane(l) + f.kinetic_power.lane(l) * dt,
+                        st.v.lane(l) + f.potential_power.lane(l) * dt,
+                    ],
+                };
+            } else {
+                let target = self.targets[p];
+                let (rt, rv) = (f.kinetic.lane(l) - target[0], st.v.lane(l) - target[1]);
+                sums.coherence += (rt.to_f64() * rt.to_f64() + rv.to_f64() * rv.to_f64()) * self.u_coh;
+                rb_t[l] = self.k_coh * rt;
+                rb_v[l] = self.k_coh * rv;
+            }
+        }
+        if !self.want_grad {
+            return;
+        }
+        let eb_inv: [P<R, W>; N] = core::array::from_fn(|j| P::lw_splat(self.k_inv[j]) * f.e_inv[j]);
+        let eb_fwd: [P<R, W>; N] = core::array::from_fn(|j| P::lw_splat(self.k_fwd[j]) * f.e_fwd[j]);
+        let rb_e = P::lw_splat(self.k_con) * f.r_e;
+        let bar = sample_backward(&f, &dq, &ddq, &eb_inv, &eb_fwd, rb_e, Pack(rb_t), Pack(rb_v));
+        for l in 0..valid {
+            self.vbar_star += bar.v.lane(l);
+        }
+        let zbar = &mut *self.zbar;
+        assemble_backward(self.consts, &st, zf, &bar.h, &bar.hk, &bar.g, bar.v, |s, j, v: P<R, W>| {
+            for l in 0..valid {
+                zbar[(s * rows + row[l]) * m + j] = v.lane(l);
+            }
+        });
+        let terms = self.fric.grad_terms(&dq, &stribeck, &bar.tf);
+        for l in 0..valid {
+            for (acc, t) in sums.friction.iter_mut().zip(&terms) {
+                for i in 0..N {
+                    acc[i] -= t[i].lane(l);
+                }
+            }
+        }
     }
 }
 

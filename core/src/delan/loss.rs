@@ -23,8 +23,8 @@
 //! `H̄_k = q̇_k Ḡ_Ḣ − ½ c̄_k q̇ q̇ᵀ`, `ḡ = ē_inv − r̄ + r̄_E q̇`, `τ̄_f = −ē_inv + r̄ − r̄_E q̇`, `V̄ = r̄_V`.
 
 use super::config::LossWeights;
+use super::lanewise::Lanewise;
 use super::net::Structure;
-use super::Real;
 use serde::{Deserialize, Serialize};
 
 /// The loss terms of a batch or data set: each the unweighted mean of its normalised squared error,
@@ -120,7 +120,7 @@ impl LossSums {
 
 /// The per-sample forward quantities the loss and its adjoint need.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Fwd<R: Real, const N: usize> {
+pub(crate) struct Fwd<R: Copy, const N: usize> {
     /// Cholesky factor of `H`.
     pub chol: [[R; N]; N],
     /// Forward-model acceleration `q̈̂`.
@@ -142,17 +142,17 @@ pub(crate) struct Fwd<R: Real, const N: usize> {
 /// Cholesky factor of a symmetric positive definite matrix (pivots floored at the smallest positive
 /// normal number so that a numerically singular `H` gives large but finite results).
 #[inline(always)]
-pub(crate) fn cholesky<R: Real, const N: usize>(a: &[[R; N]; N]) -> [[R; N]; N] {
-    let tiny = R::from_f64(1e-30);
-    let mut l = [[R::ZERO; N]; N];
+pub(crate) fn cholesky<R: Lanewise, const N: usize>(a: &[[R; N]; N]) -> [[R; N]; N] {
+    let tiny = R::lw_lit(1e-30);
+    let mut l = [[R::lw_lit(0.0); N]; N];
     for j in 0..N {
         let mut d = a[j][j];
         for k in 0..j {
             d -= l[j][k] * l[j][k];
         }
-        let djj = d.max(tiny).sqrt();
+        let djj = d.lw_max(tiny).lw_sqrt();
         l[j][j] = djj;
-        let inv = R::ONE / djj;
+        let inv = R::lw_lit(1.0) / djj;
         for i in (j + 1)..N {
             let mut s = a[i][j];
             for k in 0..j {
@@ -166,7 +166,7 @@ pub(crate) fn cholesky<R: Real, const N: usize>(a: &[[R; N]; N]) -> [[R; N]; N] 
 
 /// Solve `L Lᵀ x = b`.
 #[inline(always)]
-pub(crate) fn cholesky_solve<R: Real, const N: usize>(l: &[[R; N]; N], b: &[R; N]) -> [R; N] {
+pub(crate) fn cholesky_solve<R: Lanewise, const N: usize>(l: &[[R; N]; N], b: &[R; N]) -> [R; N] {
     let mut y = *b;
     for i in 0..N {
         for k in 0..i {
@@ -186,8 +186,8 @@ pub(crate) fn cholesky_solve<R: Real, const N: usize>(l: &[[R; N]; N], b: &[R; N
 }
 
 #[inline(always)]
-fn dot<R: Real, const N: usize>(a: &[R; N], b: &[R; N]) -> R {
-    let mut s = R::ZERO;
+fn dot<R: Lanewise, const N: usize>(a: &[R; N], b: &[R; N]) -> R {
+    let mut s = R::lw_lit(0.0);
     for i in 0..N {
         s += a[i] * b[i];
     }
@@ -195,21 +195,21 @@ fn dot<R: Real, const N: usize>(a: &[R; N], b: &[R; N]) -> R {
 }
 
 #[inline(always)]
-fn mat_vec<R: Real, const N: usize>(m: &[[R; N]; N], v: &[R; N]) -> [R; N] {
+fn mat_vec<R: Lanewise, const N: usize>(m: &[[R; N]; N], v: &[R; N]) -> [R; N] {
     core::array::from_fn(|i| dot(&m[i], v))
 }
 
 /// The forward quantities at one sample.
 #[inline(always)]
-pub(crate) fn sample_forward<R: Real, const N: usize>(
+pub(crate) fn sample_forward<R: Lanewise, const N: usize>(
     st: &Structure<R, N>,
     tf: &[R; N],
     dq: &[R; N],
     ddq: &[R; N],
     tau: &[R; N],
 ) -> Fwd<R, N> {
-    let half = R::from_f64(0.5);
-    let mut hdot = [[R::ZERO; N]; N];
+    let half = R::lw_lit(0.5);
+    let mut hdot = [[R::lw_lit(0.0); N]; N];
     for k in 0..N {
         for i in 0..N {
             for j in 0..N {
@@ -235,7 +235,7 @@ pub(crate) fn sample_forward<R: Real, const N: usize>(
 
 /// The adjoints of one sample's structure and friction force.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Bar<R: Real, const N: usize> {
+pub(crate) struct Bar<R: Copy, const N: usize> {
     pub h: [[R; N]; N],
     pub hk: [[[R; N]; N]; N],
     pub g: [R; N],
@@ -245,7 +245,7 @@ pub(crate) struct Bar<R: Real, const N: usize> {
 
 /// The adjoint at one sample (see the module docs).
 #[inline(always)]
-pub(crate) fn sample_backward<R: Real, const N: usize>(
+pub(crate) fn sample_backward<R: Lanewise, const N: usize>(
     f: &Fwd<R, N>,
     dq: &[R; N],
     ddq: &[R; N],
@@ -255,20 +255,21 @@ pub(crate) fn sample_backward<R: Real, const N: usize>(
     rb_t: R,
     rb_v: R,
 ) -> Bar<R, N> {
-    let half = R::from_f64(0.5);
+    let half = R::lw_lit(0.5);
     let rbar = cholesky_solve(&f.chol, eb_fwd);
     let cbar: [R; N] = core::array::from_fn(|i| eb_inv[i] - rbar[i]);
     let g: [R; N] = core::array::from_fn(|i| cbar[i] + rb_e * dq[i]);
     let tf: [R; N] = core::array::from_fn(|i| -g[i]);
-    let mut h = [[R::ZERO; N]; N];
-    let mut hdot = [[R::ZERO; N]; N];
+    let z0 = R::lw_lit(0.0);
+    let mut h = [[z0; N]; N];
+    let mut hdot = [[z0; N]; N];
     for i in 0..N {
         for j in 0..N {
             h[i][j] = eb_inv[i] * ddq[j] - rbar[i] * f.qdd_hat[j] + rb_e * dq[i] * ddq[j] + half * rb_t * dq[i] * dq[j];
             hdot[i][j] = cbar[i] * dq[j] + half * rb_e * dq[i] * dq[j];
         }
     }
-    let mut hk = [[[R::ZERO; N]; N]; N];
+    let mut hk = [[[z0; N]; N]; N];
     for k in 0..N {
         for i in 0..N {
             for j in 0..N {

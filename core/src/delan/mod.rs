@@ -46,6 +46,7 @@ pub mod friction;
 pub mod gate;
 pub mod grad;
 pub mod kernels;
+pub(crate) mod lanewise;
 pub mod loss;
 pub mod metrics;
 pub mod net;

@@ -22,6 +22,7 @@
 use super::config::{Architecture, EnergyClamp, FrictionConfig, InitConfig, InitScheme, JointFeature};
 use super::data::{feature_kinds, Normalisation};
 use super::kernels::{self, act, Isa};
+use super::lanewise::Lanewise;
 use super::{friction, DelanError, Real};
 use crate::linalg::Vector;
 use crate::model::{ConfigTerms, LagrangianModel};
@@ -141,7 +142,7 @@ pub(crate) struct Consts<R: Real, const N: usize> {
 
 /// `L`, `H`, `V` and their derivatives at one configuration, with what the backward pass needs.
 #[derive(Clone, Copy, Debug)]
-pub(crate) struct Structure<R: Real, const N: usize> {
+pub(crate) struct Structure<R: Copy, const N: usize> {
     pub l: [[R; N]; N],
     /// `lk[k] = ∂L/∂q_k`.
     pub lk: [[[R; N]; N]; N],
@@ -165,21 +166,17 @@ pub(crate) const fn off_index<const N: usize>(i: usize, j: usize) -> usize {
 /// Assemble `L`, `H`, `V` and derivatives from the head outputs; `z(s, j)` is output `j` of stream
 /// `s` (0 = value, `k + 1` = `∂/∂q_k`).
 #[inline(always)]
-pub(crate) fn assemble<R: Real, const N: usize>(c: &Consts<R, N>, z: impl Fn(usize, usize) -> R) -> Structure<R, N> {
-    let zero = [[R::ZERO; N]; N];
-    let mut st = Structure {
-        l: zero,
-        lk: [zero; N],
-        h: zero,
-        hk: [zero; N],
-        sig: [R::ZERO; N],
-        sig2: [R::ZERO; N],
-        v: R::ZERO,
-        g: [R::ZERO; N],
-    };
+pub(crate) fn assemble<T: Lanewise, const N: usize>(
+    c: &Consts<T::Elem, N>,
+    z: impl Fn(usize, usize) -> T,
+) -> Structure<T, N> {
+    let z0 = T::lw_lit(0.0);
+    let zero = [[z0; N]; N];
+    let mut st =
+        Structure { l: zero, lk: [zero; N], h: zero, hk: [zero; N], sig: [z0; N], sig2: [z0; N], v: z0, g: [z0; N] };
     for i in 0..N {
         let (sp, s1, s2) = act::softplus3(z(0, i));
-        st.l[i][i] = sp + c.offset;
+        st.l[i][i] = sp + T::lw_splat(c.offset);
         st.sig[i] = s1;
         st.sig2[i] = s2;
         for k in 0..N {
@@ -195,28 +192,30 @@ pub(crate) fn assemble<R: Real, const N: usize>(c: &Consts<R, N>, z: impl Fn(usi
     }
     for i in 0..N {
         for j in 0..=i {
-            let mut m = if i == j { c.eps } else { R::ZERO };
+            let mut m = T::lw_splat(if i == j { c.eps } else { T::Elem::ZERO });
             for p in 0..=j {
                 m += st.l[i][p] * st.l[j][p];
             }
-            let h = c.s[i] * c.s[j] * m;
+            let sij = T::lw_splat(c.s[i] * c.s[j]);
+            let h = sij * m;
             st.h[i][j] = h;
             st.h[j][i] = h;
             for k in 0..N {
-                let mut mk = R::ZERO;
+                let mut mk = z0;
                 for p in 0..=i {
                     mk += st.lk[k][i][p] * st.l[j][p] + st.l[i][p] * st.lk[k][j][p];
                 }
-                let hk = c.s[i] * c.s[j] * mk;
+                let hk = sij * mk;
                 st.hk[k][i][j] = hk;
                 st.hk[k][j][i] = hk;
             }
         }
     }
     let mv = N + N * (N - 1) / 2;
-    st.v = c.s_v * (z(0, mv) - c.v_star) + c.e_star;
+    let s_v = T::lw_splat(c.s_v);
+    st.v = s_v * (z(0, mv) - T::lw_splat(c.v_star)) + T::lw_splat(c.e_star);
     for k in 0..N {
-        st.g[k] = c.s_v * z(k + 1, mv);
+        st.g[k] = s_v * z(k + 1, mv);
     }
     st
 }
@@ -224,22 +223,23 @@ pub(crate) fn assemble<R: Real, const N: usize>(c: &Consts<R, N>, z: impl Fn(usi
 /// The adjoint of [`assemble`]: from `H̄`, `H̄_k`, `ḡ`, `V̄` to the head outputs' adjoints, written by
 /// `zbar(s, j, value)` (each output once).
 #[inline(always)]
-pub(crate) fn assemble_backward<R: Real, const N: usize>(
-    c: &Consts<R, N>,
-    st: &Structure<R, N>,
-    z: impl Fn(usize, usize) -> R,
-    hbar: &[[R; N]; N],
-    hkbar: &[[[R; N]; N]; N],
-    gbar: &[R; N],
-    vbar: R,
-    mut zbar: impl FnMut(usize, usize, R),
+pub(crate) fn assemble_backward<T: Lanewise, const N: usize>(
+    c: &Consts<T::Elem, N>,
+    st: &Structure<T, N>,
+    z: impl Fn(usize, usize) -> T,
+    hbar: &[[T; N]; N],
+    hkbar: &[[[T; N]; N]; N],
+    gbar: &[T; N],
+    vbar: T,
+    mut zbar: impl FnMut(usize, usize, T),
 ) {
     // With M = L Lᵀ + εI, H = S M S: M̄ = S H̄ S; L̄ = (M̄ + M̄ᵀ) L + Σ_k (M̄_k + M̄_kᵀ) L_k; L̄_k = (M̄_k + M̄_kᵀ) L.
-    let mut a = [[R::ZERO; N]; N];
-    let mut ak = [[[R::ZERO; N]; N]; N];
+    let z0 = T::lw_lit(0.0);
+    let mut a = [[z0; N]; N];
+    let mut ak = [[[z0; N]; N]; N];
     for i in 0..N {
         for j in 0..N {
-            let ss = c.s[i] * c.s[j];
+            let ss = T::lw_splat(c.s[i] * c.s[j]);
             a[i][j] = ss * (hbar[i][j] + hbar[j][i]);
             for k in 0..N {
                 ak[k][i][j] = ss * (hkbar[k][i][j] + hkbar[k][j][i]);
@@ -248,13 +248,13 @@ pub(crate) fn assemble_backward<R: Real, const N: usize>(
     }
     for i in 0..N {
         for p in 0..=i {
-            let mut lbar = R::ZERO;
+            let mut lbar = z0;
             for j in p..N {
                 lbar += a[i][j] * st.l[j][p];
             }
-            let mut lkbar = [R::ZERO; N];
+            let mut lkbar = [z0; N];
             for k in 0..N {
-                let mut s = R::ZERO;
+                let mut s = z0;
                 for j in p..N {
                     lbar += ak[k][i][j] * st.lk[k][j][p];
                     s += ak[k][i][j] * st.l[j][p];
@@ -278,9 +278,10 @@ pub(crate) fn assemble_backward<R: Real, const N: usize>(
         }
     }
     let mv = N + N * (N - 1) / 2;
-    zbar(0, mv, c.s_v * vbar);
+    let s_v = T::lw_splat(c.s_v);
+    zbar(0, mv, s_v * vbar);
     for k in 0..N {
-        zbar(k + 1, mv, c.s_v * gbar[k]);
+        zbar(k + 1, mv, s_v * gbar[k]);
     }
 }
 

@@ -887,6 +887,7 @@ fn shard_input<'a, R: Real, const N: usize>(
         frozen_targets: None,
         want_grad: true,
         isa,
+        packed: true,
     }
 }
 

@@ -237,6 +237,68 @@ lab_testkit::lab_test! {
         assert_eq!((l.samples, l.pairs), (2 * n as u64, n as u64));
     }
 
+    fn delan_grad_packed_mechanics_give_the_scalar_bits() {
+        // The per-sample mechanics over packs of samples (one per SIMD lane, the training default)
+        // against one sample at a time: the same bits of gradient, loss sums and coherence targets,
+        // in both precisions, on every instruction set, for shards of whole packs, a ragged last pack
+        // and a single pair.
+        use lab_core::delan::kernels::Isa;
+        fn bits<R: lab_core::delan::Real, const N: usize>(m: &Delan<R, N>, set: &TrainSet<R, N>, pairs: &[u32], isa: Isa) {
+            use lab_core::delan::grad::{shard_gradient, ShardInput, ShardOutput};
+            let w = LossWeights::default();
+            let frozen: Vec<[R; 2]> = (0..pairs.len()).map(|p| [R::from_f64(0.01 * p as f64), R::from_f64(-0.02)]).collect();
+            for (want_grad, frozen) in [(true, None), (true, Some(&frozen[..])), (false, None)] {
+                let run = |packed: bool| {
+                    let mut inp = ShardInput::new(m, set, pairs, &w);
+                    inp.want_grad = want_grad;
+                    inp.frozen_targets = frozen;
+                    inp.packed = packed;
+                    inp.isa = isa;
+                    let mut out = ShardOutput::default();
+                    shard_gradient(&inp, &mut out);
+                    out
+                };
+                let (a, b) = (run(true), run(false));
+                let tag = format!("{isa:?}, {} pairs, gradient {want_grad}, frozen targets {}", pairs.len(), frozen.is_some());
+                assert_eq!(a.grad.len(), b.grad.len(), "{tag}");
+                for (i, (x, y)) in a.grad.iter().zip(&b.grad).enumerate() {
+                    assert_eq!(x.to_f64().to_bits(), y.to_f64().to_bits(), "{tag}: ∂L/∂θ[{i}] {x:?} vs {y:?}");
+                }
+                for (what, x, y) in [
+                    ("inverse", a.sums.inverse, b.sums.inverse),
+                    ("forward", a.sums.forward, b.sums.forward),
+                    ("conservation", a.sums.energy_conservation, b.sums.energy_conservation),
+                    ("coherence", a.sums.energy_coherence, b.sums.energy_coherence),
+                ] {
+                    assert_eq!(x.to_bits(), y.to_bits(), "{tag}: {what} sum {x} vs {y}");
+                }
+                for (p, (x, y)) in a.targets.iter().zip(&b.targets).enumerate() {
+                    for k in 0..2 {
+                        assert_eq!(x[k].to_f64().to_bits(), y[k].to_f64().to_bits(), "{tag}: target {k} of pair {p}");
+                    }
+                }
+                if want_grad {
+                    assert!(a.grad.iter().any(|g| g.to_f64() != 0.0), "{tag}: a gradient at all");
+                }
+            }
+        }
+        use lab_core::delan::grad::CHUNK_PAIRS;
+        let n = 2 * CHUNK_PAIRS + 11;
+        let data = delan_common::random_dataset::<2>(2 * n + 2, 41);
+        let m = net(&data, &arch(vec![], vec![16, 16], Activation::Softplus), 42);
+        let set = TrainSet::new(&m, &data, &Split::all(&data).train);
+        let pairs: Vec<u32> = set.pairs().iter().copied().take(n).collect();
+        assert_eq!(pairs.len(), n, "enough pairs");
+        let m32 = m.cast::<f32>();
+        let set32 = TrainSet::new(&m32, &data, &Split::all(&data).train);
+        for isa in Isa::available() {
+            for shard in [&pairs[..], &pairs[..8], &pairs[3..4]] {
+                bits(&m, &set, shard, isa);
+                bits(&m32, &set32, shard, isa);
+            }
+        }
+    }
+
     fn delan_grad_f32_network_agrees_with_f64() {
         let data = delan_common::random_dataset::<2>(24, 31);
         let m64 = net(&data, &arch(vec![], vec![64, 64], Activation::Softplus), 32);

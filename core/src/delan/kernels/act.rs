@@ -3,28 +3,32 @@
 //! instruction set the calling wrapper is compiled for.
 
 use crate::delan::config::Activation;
+use crate::delan::lanewise::Lanewise;
 use crate::delan::Real;
 
-/// `(σ(x), σ'(x), σ''(x))` for softplus `σ(x) = ln(1 + e^x)`: `σ' = sigmoid`, `σ'' = σ'(1 − σ')`.
+/// `(σ(x), σ'(x), σ''(x))` for softplus `σ(x) = ln(1 + e^x)`: `σ' = sigmoid`, `σ'' = σ'(1 − σ')`
+/// (one sample or a [`Pack`](crate::delan::lanewise::Pack) of them).
 #[inline(always)]
-pub(crate) fn softplus3<R: Real>(x: R) -> (R, R, R) {
-    softplus3_given_exp(x, R::exp_nonpos(-x.abs()))
+pub(crate) fn softplus3<T: Lanewise>(x: T) -> (T, T, T) {
+    softplus3_given_exp(x, (-x.lw_abs()).lw_exp_nonpos())
 }
 
 /// [`softplus3`] from `x` and `e = e^−|x|` ∈ (0, 1]: `ln(1 + e) = [ln 2 +] 2 atanh(num / den)` (see
 /// `Real::ln_1p_unit`), and `1 / (1 + e)`, from one division.
 #[inline(always)]
-fn softplus3_given_exp<R: Real>(x: R, e: R) -> (R, R, R) {
-    let one = R::ONE;
-    let big = e > R::from_f64(core::f64::consts::SQRT_2 - 1.0);
-    let (num, den) = if big { (e - one, e + R::from_f64(3.0)) } else { (e, e + R::from_f64(2.0)) };
+fn softplus3_given_exp<T: Lanewise>(x: T, e: T) -> (T, T, T) {
+    let one = T::lw_lit(1.0);
+    let big = e.lw_gt(T::lw_lit(core::f64::consts::SQRT_2 - 1.0));
+    let num = T::lw_select(big, e - one, e);
+    let den = T::lw_select(big, e + T::lw_lit(3.0), e + T::lw_lit(2.0));
     let a = one + e;
     let inv = one / (a * den);
     let r = den * inv;
-    let l = R::atanh2_small(num * a * inv);
-    let l = if big { l + R::from_f64(core::f64::consts::LN_2) } else { l };
-    let s0 = x.max(R::ZERO) + l;
-    let s1 = if x >= R::ZERO { r } else { e * r };
+    let l = (num * a * inv).lw_atanh2_small();
+    let l = T::lw_select(big, l + T::lw_lit(core::f64::consts::LN_2), l);
+    let zero = T::lw_lit(0.0);
+    let s0 = x.lw_max(zero) + l;
+    let s1 = T::lw_select(x.lw_ge(zero), r, e * r);
     // σ'' = σ'(1 − σ') = e^−|x| / (1 + e^−|x|)² for either sign of x.
     let s2 = e * r * r;
     (s0, s1, s2)

@@ -375,6 +375,29 @@ pub fn act_forward<R: Real>(
     }
 }
 
+/// A computation whose `#[inline(always)]` [`run`](Kernel::run) the wrappers of [`run_kernel`]
+/// compile for one instruction set (as the activation passes are): element-wise code over
+/// [`Pack`](super::lanewise::Pack)s becomes that set's vector instructions.
+pub(crate) trait Kernel {
+    /// The computation (annotate the implementation `#[inline(always)]`).
+    fn run(&mut self);
+}
+
+/// Run `k` compiled for `isa` (the portable build where `isa` is not available).
+#[allow(unused_unsafe)] // no unsafe arm on targets without SIMD dispatch
+pub(crate) fn run_kernel<K: Kernel>(isa: Isa, k: &mut K) {
+    // SAFETY: each arm runs only where its instruction set is available.
+    unsafe {
+        match isa {
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx512 if detected() >= 2 => x86::run_avx512(k),
+            #[cfg(target_arch = "x86_64")]
+            Isa::Avx2 if detected() >= 1 => x86::run_avx2(k),
+            _ => k.run(),
+        }
+    }
+}
+
 /// Tangent streams `t_k = d1 ⊙ u_k` (`u`, `t`: whole blocks of `len(d1)` each).
 #[allow(unused_unsafe)] // no unsafe arm on targets without SIMD dispatch
 pub fn act_tangents<R: Real>(isa: Isa, d1: &[R], u: &[R], t: &mut [R]) {

@@ -167,7 +167,7 @@ x86_lanes!(
 );
 
 macro_rules! wrappers {
-    ($feat:literal, $gemm:ident, $gemm_nt:ident, $act_f:ident, $act_b:ident, $tan:ident,
+    ($feat:literal, $gemm:ident, $gemm_nt:ident, $act_f:ident, $act_b:ident, $tan:ident, $run:ident,
      $l32:ty, $mr32:expr, $nr32:expr, $l64:ty, $mr64:expr, $nr64:expr) => {
         /// [`lanes::gemm`] for this instruction set.
         ///
@@ -251,6 +251,15 @@ macro_rules! wrappers {
             super::act::tangents(d1, u, t)
         }
 
+        /// [`super::Kernel::run`] compiled for this instruction set (auto-vectorised).
+        ///
+        /// # Safety
+        /// The CPU must support the feature.
+        #[target_feature(enable = $feat)]
+        pub(crate) unsafe fn $run<K: super::Kernel>(k: &mut K) {
+            k.run()
+        }
+
         /// [`super::act::backward`] compiled for this instruction set (auto-vectorised).
         ///
         /// # Safety
@@ -269,6 +278,7 @@ wrappers!(
     act_forward_avx2,
     act_backward_avx2,
     tangents_avx2,
+    run_avx2,
     Avx2F32,
     6,
     2,
@@ -283,6 +293,7 @@ wrappers!(
     act_forward_avx512,
     act_backward_avx512,
     tangents_avx512,
+    run_avx512,
     Avx512F32,
     6,
     4,

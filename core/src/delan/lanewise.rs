@@ -1,0 +1,207 @@
+//! Lane-wise arithmetic: the per-sample mechanics of the loss (assembly of `H` and `∂H/∂q`, the
+//! inverse and forward models, the energy terms, their adjoints and the friction prior) written once
+//! over [`Lanewise`], so that the same code runs on one sample ([`Real`]) and on a [`Pack`] of
+//! [`PACK`] samples at once, one sample per SIMD lane.
+//!
+//! A [`Pack`] is a plain array operated on element by element; inside the `#[target_feature]`
+//! wrappers of [`kernels`](super::kernels) (or with wasm's crate-wide SIMD128) the compiler turns each
+//! operation into vector instructions. Every lane performs the scalar code's operations in the scalar
+//! code's order — comparisons become selects between the values the scalar code would have chosen
+//! between, and no multiply-add is fused — so a lane's results are the scalar results' bits (test
+//! `delan_grad_packed_mechanics_give_the_scalar_bits`).
+
+use super::Real;
+use core::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
+
+/// Samples per [`Pack`] in the training loss: eight `f32` lanes fill one AVX2 register (two SIMD128
+/// registers, half an AVX-512 one), and four consecutive pairs of a batch fit one pack.
+pub(crate) const PACK: usize = 8;
+
+/// The arithmetic the per-sample mechanics need, lane by lane: implemented for the scalars ([`Real`])
+/// and for [`Pack`]s of them. Comparisons give a [`Mask`](Self::Mask) (`bool` for a scalar) that
+/// [`lw_select`](Self::lw_select) consumes, so the code has no branches on values. (The `lw_` prefix
+/// keeps the names apart from [`Real`]'s methods on the same scalars.)
+pub(crate) trait Lanewise:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + AddAssign
+    + SubAssign
+    + MulAssign
+    + DivAssign
+{
+    /// The scalar of one lane.
+    type Elem: Real;
+    /// The result of a comparison, one truth value per lane.
+    type Mask: Copy;
+    /// Every lane `x`.
+    fn lw_splat(x: Self::Elem) -> Self;
+    /// Every lane the constant `x` (rounded to the scalar type).
+    #[inline(always)]
+    fn lw_lit(x: f64) -> Self {
+        Self::lw_splat(Self::Elem::from_f64(x))
+    }
+    /// `self > o` per lane.
+    fn lw_gt(self, o: Self) -> Self::Mask;
+    /// `self ≥ o` per lane.
+    fn lw_ge(self, o: Self) -> Self::Mask;
+    /// `self < o` per lane.
+    fn lw_lt(self, o: Self) -> Self::Mask;
+    /// `a` where the mask holds, else `b`, per lane.
+    fn lw_select(m: Self::Mask, a: Self, b: Self) -> Self;
+    /// `|self|`.
+    fn lw_abs(self) -> Self;
+    /// [`Real::max`] per lane (`o` when either is NaN).
+    #[inline(always)]
+    fn lw_max(self, o: Self) -> Self {
+        Self::lw_select(self.lw_gt(o), self, o)
+    }
+    /// [`Real::sqrt`] per lane.
+    fn lw_sqrt(self) -> Self;
+    /// [`Real::exp_nonpos`] per lane.
+    fn lw_exp_nonpos(self) -> Self;
+    /// [`Real::atanh2_small`] per lane.
+    fn lw_atanh2_small(self) -> Self;
+}
+
+impl<R: Real> Lanewise for R {
+    type Elem = R;
+    type Mask = bool;
+    #[inline(always)]
+    fn lw_splat(x: R) -> Self {
+        x
+    }
+    #[inline(always)]
+    fn lw_gt(self, o: Self) -> bool {
+        self > o
+    }
+    #[inline(always)]
+    fn lw_ge(self, o: Self) -> bool {
+        self >= o
+    }
+    #[inline(always)]
+    fn lw_lt(self, o: Self) -> bool {
+        self < o
+    }
+    #[inline(always)]
+    fn lw_select(m: bool, a: Self, b: Self) -> Self {
+        if m {
+            a
+        } else {
+            b
+        }
+    }
+    #[inline(always)]
+    fn lw_abs(self) -> Self {
+        Real::abs(self)
+    }
+    #[inline(always)]
+    fn lw_sqrt(self) -> Self {
+        Real::sqrt(self)
+    }
+    #[inline(always)]
+    fn lw_exp_nonpos(self) -> Self {
+        R::exp_nonpos(self)
+    }
+    #[inline(always)]
+    fn lw_atanh2_small(self) -> Self {
+        R::atanh2_small(self)
+    }
+}
+
+/// `W` samples' values of one quantity, one per lane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Pack<R: Real, const W: usize>(pub [R; W]);
+
+impl<R: Real, const W: usize> Pack<R, W> {
+    /// Lane `l`.
+    #[inline(always)]
+    pub(crate) fn lane(self, l: usize) -> R {
+        self.0[l]
+    }
+
+    #[inline(always)]
+    fn map(self, f: impl Fn(R) -> R) -> Self {
+        Pack(core::array::from_fn(|l| f(self.0[l])))
+    }
+
+    #[inline(always)]
+    fn zip(self, o: Self, f: impl Fn(R, R) -> R) -> Self {
+        Pack(core::array::from_fn(|l| f(self.0[l], o.0[l])))
+    }
+}
+
+macro_rules! pack_binop {
+    ($tr:ident, $f:ident, $op:tt, $tra:ident, $fa:ident) => {
+        impl<R: Real, const W: usize> $tr for Pack<R, W> {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, o: Self) -> Self {
+                self.zip(o, |a, b| a $op b)
+            }
+        }
+        impl<R: Real, const W: usize> $tra for Pack<R, W> {
+            #[inline(always)]
+            fn $fa(&mut self, o: Self) {
+                *self = *self $op o;
+            }
+        }
+    };
+}
+
+pack_binop!(Add, add, +, AddAssign, add_assign);
+pack_binop!(Sub, sub, -, SubAssign, sub_assign);
+pack_binop!(Mul, mul, *, MulAssign, mul_assign);
+pack_binop!(Div, div, /, DivAssign, div_assign);
+
+impl<R: Real, const W: usize> Neg for Pack<R, W> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        self.map(|a| -a)
+    }
+}
+
+impl<R: Real, const W: usize> Lanewise for Pack<R, W> {
+    type Elem = R;
+    type Mask = [bool; W];
+    #[inline(always)]
+    fn lw_splat(x: R) -> Self {
+        Pack([x; W])
+    }
+    #[inline(always)]
+    fn lw_gt(self, o: Self) -> [bool; W] {
+        core::array::from_fn(|l| self.0[l] > o.0[l])
+    }
+    #[inline(always)]
+    fn lw_ge(self, o: Self) -> [bool; W] {
+        core::array::from_fn(|l| self.0[l] >= o.0[l])
+    }
+    #[inline(always)]
+    fn lw_lt(self, o: Self) -> [bool; W] {
+        core::array::from_fn(|l| self.0[l] < o.0[l])
+    }
+    #[inline(always)]
+    fn lw_select(m: [bool; W], a: Self, b: Self) -> Self {
+        Pack(core::array::from_fn(|l| if m[l] { a.0[l] } else { b.0[l] }))
+    }
+    #[inline(always)]
+    fn lw_abs(self) -> Self {
+        self.map(Real::abs)
+    }
+    #[inline(always)]
+    fn lw_sqrt(self) -> Self {
+        self.map(Real::sqrt)
+    }
+    #[inline(always)]
+    fn lw_exp_nonpos(self) -> Self {
+        self.map(R::exp_nonpos)
+    }
+    #[inline(always)]
+    fn lw_atanh2_small(self) -> Self {
+        self.map(R::atanh2_small)
+    }
+}
