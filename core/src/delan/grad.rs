@@ -358,12 +358,31 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
 pub fn add_weight_decay<R: Real, const N: usize>(net: &Delan<R, N>, weight_decay: f64, grad: &mut [R]) -> f64 {
     let nf = net.layout().friction;
     let wd = R::from_f64(2.0 * weight_decay);
-    let mut l2 = 0.0;
-    for (g, p) in grad[..nf].iter_mut().zip(&net.params()[..nf]) {
-        l2 += p.to_f64() * p.to_f64();
+    let params = &net.params()[..nf];
+    for (g, p) in grad[..nf].iter_mut().zip(params) {
         *g += wd * *p;
     }
-    l2
+    sum_of_squares(params)
+}
+
+/// `Σ x²` in `f64`, in eight interleaved partial sums added pairwise at the end: a fixed order (the
+/// same bits on every target) that the compiler vectorises, where one running sum is a chain of
+/// dependent additions (≈ 3 µs of the serial part of a step for the paper's ≈ 4 700 weights).
+pub fn sum_of_squares<R: Real>(x: &[R]) -> f64 {
+    let mut acc = [0.0_f64; 8];
+    let chunks = x.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for (a, v) in acc.iter_mut().zip(c) {
+            let v = v.to_f64();
+            *a += v * v;
+        }
+    }
+    for (a, v) in acc.iter_mut().zip(rest) {
+        let v = v.to_f64();
+        *a += v * v;
+    }
+    ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
 }
 
 /// The whole loss of `pairs` as one batch and its gradient (every term, weight decay included),

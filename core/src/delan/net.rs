@@ -448,17 +448,19 @@ impl<R: Real, const N: usize> Delan<R, N> {
     /// Recompute what derives from the parameters (transposed weights, `v(q*)`); call after changing them.
     pub fn refresh(&mut self) {
         let lay = &self.layout;
-        self.transposed = vec![Vec::new()];
+        // The buffers are kept from one refresh (one training step) to the next.
+        self.transposed.resize_with(lay.depth(), Vec::new);
+        self.transposed[0].clear();
         for l in 1..lay.depth() {
             let (i, o) = (lay.widths[l], lay.widths[l + 1]);
             let w = &self.params[lay.weight[l]..lay.weight[l] + i * o];
-            let mut t = vec![R::ZERO; i * o];
-            for a in 0..i {
-                for b in 0..o {
-                    t[b * i + a] = w[a * o + b];
+            let t = &mut self.transposed[l];
+            t.resize(i * o, R::ZERO);
+            for (b, row) in t.chunks_exact_mut(i).enumerate() {
+                for (a, v) in row.iter_mut().enumerate() {
+                    *v = w[a * o + b];
                 }
             }
-            self.transposed.push(t);
         }
         self.consts.v_star = R::ZERO;
         let q = self.clamp_q;

@@ -713,7 +713,8 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         }
         let l2 = super::grad::add_weight_decay(&self.net, self.weights.weight_decay, grad);
         let terms = LossTerms::from_sums(&sums, &self.weights, l2);
-        let finite = grad.iter().all(|g| g.is_finite());
+        // Without short-circuiting, so that it vectorises.
+        let finite = grad.iter().fold(true, |ok, g| ok & g.is_finite());
         if !guard_allows(
             &mut self.guard,
             &self.config.recovery,
@@ -790,7 +791,7 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         let (set, pairs) =
             if test { (&self.test, &self.eval_pairs_test) } else { (&self.train, &self.eval_pairs_train) };
         let sums = evaluate_pairs(&self.net, set, pairs, &self.weights);
-        let l2: f64 = self.net.params()[..self.net.layout().friction].iter().map(|p| p.to_f64() * p.to_f64()).sum();
+        let l2 = super::grad::sum_of_squares(&self.net.params()[..self.net.layout().friction]);
         LossTerms::from_sums(&sums, &self.weights, l2)
     }
 

@@ -299,6 +299,20 @@ lab_testkit::lab_test! {
         }
     }
 
+    fn delan_grad_sum_of_squares_gives_the_same_bits_on_every_target() {
+        // The weight-decay term's `Σ θ²` in eight interleaved partial sums: close to the plain sum,
+        // and the same bits natively and in wasm (the golden was computed natively).
+        use lab_core::delan::grad::sum_of_squares;
+        let mut rng = lab_core::rng::Rng::seed_from_u64(77);
+        let x: Vec<f32> = (0..4741).map(|_| rng.uniform_range(-0.5, 0.5) as f32).collect();
+        let s = sum_of_squares(&x);
+        let plain: f64 = x.iter().map(|v| f64::from(*v) * f64::from(*v)).sum();
+        assert_close("Σ x²", s, plain, 0.0, 1e-13);
+        assert_eq!(s.to_bits(), 0x4079_31c8_c30f_8024, "Σ x² = {s:e} (bits {:#018x})", s.to_bits());
+        assert_eq!(sum_of_squares::<f64>(&[]), 0.0);
+        assert_eq!(sum_of_squares(&[3.0_f64]), 9.0);
+    }
+
     fn delan_grad_f32_network_agrees_with_f64() {
         let data = delan_common::random_dataset::<2>(24, 31);
         let m64 = net(&data, &arch(vec![], vec![64, 64], Activation::Softplus), 32);
