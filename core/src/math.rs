@@ -48,8 +48,6 @@ unary! {
     ln => log, logf;
     /// `ln(1 + x)`, accurate near 0.
     ln_1p => log1p, log1pf;
-    /// Square root (correctly rounded on every target).
-    sqrt => sqrt, sqrtf;
     /// Hyperbolic tangent.
     tanh => tanh, tanhf;
     /// Arc tangent.
@@ -58,6 +56,45 @@ unary! {
     round => round, roundf;
     /// Largest integer ≤ x.
     floor => floor, floorf;
+}
+
+/// Square root, correctly rounded on every target (so the same bits everywhere). On wasm32 with
+/// SIMD128 it is lane 0 of `f64x2.sqrt` (also IEEE-exact; the scalar `f64.sqrt` intrinsic is unstable
+/// in Rust): `libm` uses the instruction on x86-64 but on wasm32 only with unstable features, and its
+/// bit-by-bit software square root was ≈ 2 % of a training step in the page.
+#[inline]
+pub fn sqrt(x: f64) -> f64 {
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    {
+        use core::arch::wasm32::*;
+        f64x2_extract_lane::<0>(f64x2_sqrt(f64x2_splat(x)))
+    }
+    #[cfg(all(not(all(target_arch = "wasm32", target_feature = "simd128")), feature = "libm"))]
+    {
+        libm::sqrt(x)
+    }
+    #[cfg(all(not(all(target_arch = "wasm32", target_feature = "simd128")), not(feature = "libm")))]
+    {
+        x.sqrt()
+    }
+}
+
+/// [`sqrt`] for `f32` (on wasm32 with SIMD128, lane 0 of `f32x4.sqrt`).
+#[inline]
+pub fn sqrtf(x: f32) -> f32 {
+    #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+    {
+        use core::arch::wasm32::*;
+        f32x4_extract_lane::<0>(f32x4_sqrt(f32x4_splat(x)))
+    }
+    #[cfg(all(not(all(target_arch = "wasm32", target_feature = "simd128")), feature = "libm"))]
+    {
+        libm::sqrtf(x)
+    }
+    #[cfg(all(not(all(target_arch = "wasm32", target_feature = "simd128")), not(feature = "libm")))]
+    {
+        x.sqrt()
+    }
 }
 
 /// Four-quadrant arc tangent of `y / x`.

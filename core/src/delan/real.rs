@@ -253,7 +253,7 @@ impl Real for f32 {
     common!();
     #[inline]
     fn sqrt(self) -> Self {
-        crate::math::f32::sqrt(self)
+        crate::math::sqrtf(self)
     }
     #[inline]
     fn exp(self) -> Self {
