@@ -84,6 +84,34 @@ fn check_gemm_nt<R: Real>(isa: Isa, tol: f64) {
     }
 }
 
+/// The heads' shape (`n = 4` outputs, rows of `C` contiguous), which an instruction set may compute
+/// four rows at a time: every row the bits of that row alone, and close to the exact sum.
+fn check_gemm_nt_heads<R: Real>(isa: Isa, tol: f64) {
+    let mut rng = Rng::seed_from_u64(8);
+    for &(m, k) in &[(4, 64), (9, 64), (195, 64), (7, 32), (6, 20)] {
+        let (n, lda, ldb, rsc) = (4, k, k + 3, 4);
+        let a = random::<R>(m * lda, &mut rng);
+        let b = random::<R>((n - 1) * ldb + k, &mut rng);
+        for accumulate in [false, true] {
+            let c0 = random::<R>(m * rsc, &mut rng);
+            let mut c = c0.clone();
+            kernels::gemm_nt(isa, m, n, k, &a, lda, &b, ldb, &mut c, rsc, accumulate);
+            for i in 0..m {
+                let mut row = c0[i * rsc..(i + 1) * rsc].to_vec();
+                kernels::gemm_nt(isa, 1, n, k, &a[i * lda..(i + 1) * lda], lda, &b, ldb, &mut row, rsc, accumulate);
+                for j in 0..n {
+                    let what =
+                        format!("{} {} gemm_nt {m}×4×{k} [{i},{j}], accumulate {accumulate}", isa.name(), R::NAME);
+                    assert_eq!(c[i * rsc + j].to_f64().to_bits(), row[j].to_f64().to_bits(), "{what}: row by row");
+                    let s: f64 = (0..k).map(|p| a[i * lda + p].to_f64() * b[j * ldb + p].to_f64()).sum();
+                    let want = if accumulate { c0[i * rsc + j].to_f64() + s } else { s };
+                    assert_close(&what, c[i * rsc + j].to_f64(), want, tol * (k as f64).sqrt(), 0.0);
+                }
+            }
+        }
+    }
+}
+
 fn reference_act(act: Activation, x: f64) -> (f64, f64, f64) {
     match act {
         Activation::Softplus => {
@@ -204,6 +232,8 @@ lab_testkit::lab_test! {
             check_gemm::<f64>(isa, 1e-14);
             check_gemm_nt::<f32>(isa, 2e-6);
             check_gemm_nt::<f64>(isa, 1e-14);
+            check_gemm_nt_heads::<f32>(isa, 2e-6);
+            check_gemm_nt_heads::<f64>(isa, 1e-14);
         }
     }
 

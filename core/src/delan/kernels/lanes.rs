@@ -25,6 +25,16 @@ pub(crate) trait Lanes: Copy {
     unsafe fn add(a: Self, b: Self) -> Self;
     /// Sum of the lanes.
     unsafe fn hsum(v: Self) -> Self::E;
+    /// Whether [`gemm_nt`] takes four rows of four outputs at once (sixteen accumulators, four
+    /// vectors of `B` and one of `A` live: for instruction sets with 32 registers).
+    const NT_4X4: bool = false;
+    /// `[hsum(acc[0]), …, hsum(acc[15])]` with the same bits; an instruction set may reduce the
+    /// sixteen together (a transposing tree instead of sixteen separate ones).
+    #[inline(always)]
+    unsafe fn hsum_4x4(acc: &[Self; 16]) -> [Self::E; 16] {
+        // SAFETY: forwarded from the caller.
+        core::array::from_fn(|r| unsafe { Self::hsum(acc[r]) })
+    }
     /// `a · b` (rounded once).
     unsafe fn mul(a: Self, b: Self) -> Self;
     /// `a − b`.
@@ -247,7 +257,35 @@ pub(crate) unsafe fn gemm_nt<V: Lanes>(
     // SAFETY: the caller guarantees the addresses; every offset below stays inside the shapes.
     unsafe {
         let kv = k - k % V::W;
-        for i in 0..m {
+        let mut i0 = 0;
+        // The heads (four outputs, `C` rows contiguous): four rows at once share the loads of `B`,
+        // and their sixteen sums are reduced together; each output sums the same products in the
+        // same order as the row-by-row loop below, so the bits are the same.
+        if V::NT_4X4 && n == 4 && rsc == 4 && kv == k {
+            let bj = [b, b.add(ldb), b.add(2 * ldb), b.add(3 * ldb)];
+            while i0 + 4 <= m {
+                let mut s = [V::zero(); 16];
+                let mut p = 0;
+                while p < k {
+                    let bv =
+                        [V::load(bj[0].add(p)), V::load(bj[1].add(p)), V::load(bj[2].add(p)), V::load(bj[3].add(p))];
+                    for r in 0..4 {
+                        let av = V::load(a.add((i0 + r) * lda + p));
+                        for j in 0..4 {
+                            s[4 * r + j] = V::mul_add(av, bv[j], s[4 * r + j]);
+                        }
+                    }
+                    p += V::W;
+                }
+                let sums = V::hsum_4x4(&s);
+                let cp = c.add(i0 * rsc);
+                for (q, v) in sums.into_iter().enumerate() {
+                    *cp.add(q) = if accumulate { *cp.add(q) + v } else { v };
+                }
+                i0 += 4;
+            }
+        }
+        for i in i0..m {
             let ar = a.add(i * lda);
             let mut j = 0;
             while j + 4 <= n {

@@ -13,7 +13,8 @@ macro_rules! x86_lanes {
     ($name:ident, $reg:ty, $t:ty, $w:expr,
      zero = $zero:ident, splat = $splat:ident, load = $load:ident, store = $store:ident,
      fma = $fma:ident, add = $add:ident, mul = $mul:ident, sub = $sub:ident, div = $div:ident,
-     sqrt = $sqrt:ident, max = $max:ident, hsum = |$v:ident| $hsum:expr) => {
+     sqrt = $sqrt:ident, max = $max:ident, hsum = |$v:ident| $hsum:expr
+     $(, hsum_4x4 = |$acc:ident| $hsum16:expr)?) => {
         #[derive(Clone, Copy)]
         pub(crate) struct $name($reg);
         impl Lanes for $name {
@@ -55,6 +56,15 @@ macro_rules! x86_lanes {
                 // SAFETY: the caller guarantees the feature.
                 unsafe { $hsum }
             }
+            $(
+                const NT_4X4: bool = true;
+                #[inline(always)]
+                unsafe fn hsum_4x4(acc: &[Self; 16]) -> [$t; 16] {
+                    let $acc: [$reg; 16] = core::array::from_fn(|r| acc[r].0);
+                    // SAFETY: the caller guarantees the feature.
+                    unsafe { $hsum16 }
+                }
+            )?
             #[inline(always)]
             unsafe fn mul(a: Self, b: Self) -> Self {
                 // SAFETY: the caller guarantees the feature.
@@ -145,7 +155,36 @@ x86_lanes!(
     div = _mm512_div_ps,
     sqrt = _mm512_sqrt_ps,
     max = _mm512_max_ps,
-    hsum = |v| _mm512_reduce_add_ps(v)
+    // Lanes `l` and `l + 8`, then `+ 4`, `+ 2`, `+ 1` (the order `hsum_4x4` reproduces).
+    hsum = |v| {
+        let s = _mm512_add_ps(v, _mm512_shuffle_f32x4::<0x4E>(v, v));
+        let s = _mm512_add_ps(s, _mm512_shuffle_f32x4::<0xB1>(s, s));
+        let s = _mm512_add_ps(s, _mm512_permute_ps::<0x4E>(s));
+        let s = _mm512_add_ps(s, _mm512_permute_ps::<0xB1>(s));
+        _mm512_cvtss_f32(s)
+    },
+    // The same four steps on all sixteen at once, each step halving the vectors: pairs of
+    // 256-bit halves (distance 8), of 128-bit quarters (4), of lane pairs (2), of lanes (1); lane
+    // `4c + k` of the last holds the sum of `acc[4k + c]`, put in order by one permutation.
+    hsum_4x4 = |a| {
+        let b: [__m512; 8] = core::array::from_fn(|t| {
+            let (x, y) = (a[2 * t], a[2 * t + 1]);
+            _mm512_add_ps(_mm512_shuffle_f32x4::<0x44>(x, y), _mm512_shuffle_f32x4::<0xEE>(x, y))
+        });
+        let c: [__m512; 4] = core::array::from_fn(|u| {
+            let (x, y) = (b[2 * u], b[2 * u + 1]);
+            _mm512_add_ps(_mm512_shuffle_f32x4::<0x88>(x, y), _mm512_shuffle_f32x4::<0xDD>(x, y))
+        });
+        let d: [__m512; 2] = core::array::from_fn(|v| {
+            let (x, y) = (c[2 * v], c[2 * v + 1]);
+            _mm512_add_ps(_mm512_shuffle_ps::<0x44>(x, y), _mm512_shuffle_ps::<0xEE>(x, y))
+        });
+        let e = _mm512_add_ps(_mm512_shuffle_ps::<0x88>(d[0], d[1]), _mm512_shuffle_ps::<0xDD>(d[0], d[1]));
+        let idx = _mm512_setr_epi32(0, 4, 8, 12, 1, 5, 9, 13, 2, 6, 10, 14, 3, 7, 11, 15);
+        let mut out = [0.0_f32; 16];
+        _mm512_storeu_ps(out.as_mut_ptr(), _mm512_permutexvar_ps(idx, e));
+        out
+    }
 );
 x86_lanes!(
     Avx512F64,
