@@ -575,8 +575,7 @@ impl<R: Real, const N: usize> Delan<R, N> {
             kernels::gemm(isa, s, wo, wi, input, wi, 1, w, wo, p, wo, false);
             let (pv, pt) = p[..s * wo].split_at(wo);
             let (xv, xt) = x[..s * wo].split_at_mut(wo);
-            kernels::act_forward(isa, self.arch.activation, 1, wo, pv, bias, xv, &mut d1[..wo], &mut d2[..wo]);
-            kernels::act_tangents(isa, &d1[..wo], pt, xt);
+            kernels::act_forward(isa, self.arch.activation, 1, wo, pv, bias, xv, &mut d1[..wo], &mut d2[..wo], pt, xt);
         }
         let last = lay.last_width();
         let m = lay.heads;
@@ -626,8 +625,7 @@ impl<R: Real, const N: usize> Delan<R, N> {
             let (pv, pt) = pre.split_at(rows * wo);
             let (ov, ot) = out.split_at_mut(rows * wo);
             let (d1, d2) = (&mut ws.d1[l][..rows * wo], &mut ws.d2[l][..rows * wo]);
-            kernels::act_forward(isa, self.arch.activation, rows, wo, pv, bias, ov, d1, d2);
-            kernels::act_tangents(isa, d1, pt, ot);
+            kernels::act_forward(isa, self.arch.activation, rows, wo, pv, bias, ov, d1, d2, pt, ot);
         }
         let last = lay.last_width();
         let m = lay.heads;

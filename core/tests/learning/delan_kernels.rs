@@ -138,7 +138,15 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
         pre[3] = R::from_f64(-100.0);
         let bias = random::<R>(w, &mut rng);
         let (mut h, mut d1, mut d2) = (vec![R::ZERO; n], vec![R::ZERO; n], vec![R::ZERO; n]);
-        kernels::act_forward(isa, act, rows, w, &pre, &bias, &mut h, &mut d1, &mut d2);
+        // The tangents of the same pass (two streams), checked below.
+        let n_tan = 2;
+        let u = random::<R>((n_tan + 1) * n, &mut rng);
+        let mut t = vec![R::ZERO; n_tan * n];
+        kernels::act_forward(isa, act, rows, w, &pre, &bias, &mut h, &mut d1, &mut d2, &u[n..], &mut t);
+        // Without tangent streams: the same value stream.
+        let (mut h0, mut d10, mut d20) = (vec![R::ZERO; n], vec![R::ZERO; n], vec![R::ZERO; n]);
+        kernels::act_forward(isa, act, rows, w, &pre, &bias, &mut h0, &mut d10, &mut d20, &[], &mut []);
+        assert!(h == h0 && d1 == d10 && d2 == d20, "{} {act:?}: the tangents change the value stream", isa.name());
         for r in 0..rows {
             for j in 0..w {
                 let e = r * w + j;
@@ -152,10 +160,6 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
             }
         }
         // Tangents and the backward combination against their definitions.
-        let n_tan = 2;
-        let u = random::<R>((n_tan + 1) * n, &mut rng);
-        let mut t = vec![R::ZERO; n_tan * n];
-        kernels::act_tangents(isa, &d1, &u[n..], &mut t);
         let g0 = random::<R>((n_tan + 1) * n, &mut rng);
         let mut g = g0.clone();
         kernels::act_backward(isa, n_tan, &u, &d1, &d2, &mut g);

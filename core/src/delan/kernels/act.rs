@@ -69,9 +69,13 @@ pub(crate) fn tanh3<R: Real>(x: R) -> (R, R, R) {
     (t, s1, s2)
 }
 
-/// Value stream of one layer: for each of `rows` rows of width `w`, `a = pre + bias`,
-/// `h = σ(a)`, `d1 = σ'(a)`, `d2 = σ''(a)`. All slices hold `rows · w` elements (`bias`: `w`).
+/// One layer's activation: for each of `rows` rows of width `w` of the value stream, `a = pre + bias`,
+/// `h = σ(a)`, `d1 = σ'(a)`, `d2 = σ''(a)`, and the tangent streams `t_k = d1 ⊙ u_k` (`u`, `t`: whole
+/// blocks of `rows · w` each, any number of them) right after each row's `d1`, while it is in
+/// registers and L1 (one pass instead of two). `pre`, `h`, `d1`, `d2` hold `rows · w` elements
+/// (`bias`: `w`).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn forward<R: Real>(
     act: Activation,
     rows: usize,
@@ -81,10 +85,23 @@ pub(crate) fn forward<R: Real>(
     h: &mut [R],
     d1: &mut [R],
     d2: &mut [R],
+    u: &[R],
+    t: &mut [R],
 ) {
     let n = rows * w;
     let (pre, h, d1, d2) = (&pre[..n], &mut h[..n], &mut d1[..n], &mut d2[..n]);
     let bias = &bias[..w];
+    let n_tan = u.len().checked_div(n).unwrap_or(0);
+    let (u, t) = (&u[..n_tan * n], &mut t[..n_tan * n]);
+    // `t_k = d1 ⊙ u_k` on elements `o..o + len` of every block.
+    let tangents = |d1: &[R], t: &mut [R], o: usize, len: usize| {
+        for k in 0..n_tan {
+            let (uk, tk) = (&u[k * n + o..k * n + o + len], &mut t[k * n + o..k * n + o + len]);
+            for e in 0..len {
+                tk[e] = d1[e] * uk[e];
+            }
+        }
+    };
     match act {
         Activation::Softplus => {
             for r in 0..rows {
@@ -99,6 +116,7 @@ pub(crate) fn forward<R: Real>(
                         &mut a[j0..j0 + BLOCK],
                         &mut b[j0..j0 + BLOCK],
                     );
+                    tangents(&a[j0..j0 + BLOCK], t, o + j0, BLOCK);
                 }
                 for j in whole..w {
                     let (s0, s1, s2) = softplus3(p[j] + bias[j]);
@@ -106,6 +124,7 @@ pub(crate) fn forward<R: Real>(
                     a[j] = s1;
                     b[j] = s2;
                 }
+                tangents(&a[whole..w], t, o + whole, w - whole);
             }
         }
         Activation::Tanh => {
@@ -118,18 +137,8 @@ pub(crate) fn forward<R: Real>(
                     a[j] = s1;
                     b[j] = s2;
                 }
+                tangents(a, t, o, w);
             }
-        }
-    }
-}
-
-/// Tangent streams: `t = d1 ⊙ u`, where `u` and `t` hold whole tangent blocks (`n_tan · len(d1)`).
-#[inline(always)]
-pub(crate) fn tangents<R: Real>(d1: &[R], u: &[R], t: &mut [R]) {
-    let n = d1.len();
-    for (uk, tk) in u.chunks_exact(n).zip(t.chunks_exact_mut(n)) {
-        for e in 0..n {
-            tk[e] = d1[e] * uk[e];
         }
     }
 }

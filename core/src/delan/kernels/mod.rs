@@ -350,8 +350,10 @@ pub fn gemm_nt<R: Real>(
     }
 }
 
-/// Activation of the value stream: `h = σ(pre + bias)`, `d1 = σ'`, `d2 = σ''` over `rows × w`.
-#[allow(unused_unsafe)] // no unsafe arm on targets without SIMD dispatch
+/// Activation of one layer: the value stream's `h = σ(pre + bias)`, `d1 = σ'`, `d2 = σ''` over
+/// `rows × w`, and the tangent streams `t_k = d1 ⊙ u_k` (`u`, `t`: whole blocks of `rows · w` each,
+/// none for `u = t = []`) in the same pass.
+#[allow(unused_unsafe, clippy::too_many_arguments)] // no unsafe arm on targets without SIMD dispatch
 pub fn act_forward<R: Real>(
     isa: Isa,
     act: Activation,
@@ -362,15 +364,18 @@ pub fn act_forward<R: Real>(
     h: &mut [R],
     d1: &mut [R],
     d2: &mut [R],
+    u: &[R],
+    t: &mut [R],
 ) {
+    assert_eq!(u.len(), t.len(), "act_forward: tangent inputs and outputs");
     // SAFETY: each arm runs only where its instruction set is available.
     unsafe {
         match isa {
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 if detected() >= 2 => x86::act_forward_avx512(act, rows, w, pre, bias, h, d1, d2),
+            Isa::Avx512 if detected() >= 2 => x86::act_forward_avx512(act, rows, w, pre, bias, h, d1, d2, u, t),
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 if detected() >= 1 => x86::act_forward_avx2(act, rows, w, pre, bias, h, d1, d2),
-            _ => act::forward(act, rows, w, pre, bias, h, d1, d2),
+            Isa::Avx2 if detected() >= 1 => x86::act_forward_avx2(act, rows, w, pre, bias, h, d1, d2, u, t),
+            _ => act::forward(act, rows, w, pre, bias, h, d1, d2, u, t),
         }
     }
 }
@@ -394,21 +399,6 @@ pub(crate) fn run_kernel<K: Kernel>(isa: Isa, k: &mut K) {
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 if detected() >= 1 => x86::run_avx2(k),
             _ => k.run(),
-        }
-    }
-}
-
-/// Tangent streams `t_k = d1 ⊙ u_k` (`u`, `t`: whole blocks of `len(d1)` each).
-#[allow(unused_unsafe)] // no unsafe arm on targets without SIMD dispatch
-pub fn act_tangents<R: Real>(isa: Isa, d1: &[R], u: &[R], t: &mut [R]) {
-    // SAFETY: each arm runs only where its instruction set is available.
-    unsafe {
-        match isa {
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 if detected() >= 2 => x86::tangents_avx512(d1, u, t),
-            #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 if detected() >= 1 => x86::tangents_avx2(d1, u, t),
-            _ => act::tangents(d1, u, t),
         }
     }
 }

@@ -206,7 +206,7 @@ x86_lanes!(
 );
 
 macro_rules! wrappers {
-    ($feat:literal, $gemm:ident, $gemm_nt:ident, $act_f:ident, $act_b:ident, $tan:ident, $run:ident,
+    ($feat:literal, $gemm:ident, $gemm_nt:ident, $act_f:ident, $act_b:ident, $run:ident,
      $l32:ty, $mr32:expr, $nr32:expr, $l64:ty, $mr64:expr, $nr64:expr) => {
         /// [`lanes::gemm`] for this instruction set.
         ///
@@ -268,6 +268,7 @@ macro_rules! wrappers {
         /// # Safety
         /// The CPU must support the feature.
         #[target_feature(enable = $feat)]
+        #[allow(clippy::too_many_arguments)]
         pub(crate) unsafe fn $act_f<R: Real>(
             act: Activation,
             rows: usize,
@@ -277,17 +278,10 @@ macro_rules! wrappers {
             h: &mut [R],
             d1: &mut [R],
             d2: &mut [R],
+            u: &[R],
+            t: &mut [R],
         ) {
-            super::act::forward(act, rows, w, pre, bias, h, d1, d2)
-        }
-
-        /// [`super::act::tangents`] compiled for this instruction set (auto-vectorised).
-        ///
-        /// # Safety
-        /// The CPU must support the feature.
-        #[target_feature(enable = $feat)]
-        pub(crate) unsafe fn $tan<R: Real>(d1: &[R], u: &[R], t: &mut [R]) {
-            super::act::tangents(d1, u, t)
+            super::act::forward(act, rows, w, pre, bias, h, d1, d2, u, t)
         }
 
         /// [`super::Kernel::run`] compiled for this instruction set (auto-vectorised).
@@ -316,7 +310,6 @@ wrappers!(
     gemm_nt_avx2,
     act_forward_avx2,
     act_backward_avx2,
-    tangents_avx2,
     run_avx2,
     Avx2F32,
     6,
@@ -331,7 +324,6 @@ wrappers!(
     gemm_nt_avx512,
     act_forward_avx512,
     act_backward_avx512,
-    tangents_avx512,
     run_avx512,
     Avx512F32,
     6,
