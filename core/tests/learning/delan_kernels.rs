@@ -28,6 +28,10 @@ fn check_gemm<R: Real>(isa: Isa, tol: f64) {
         (4, 64, 1539),
         (25, 33, 70),
         (6, 3, 64),
+        (195, 64, 4),
+        (195, 64, 2),
+        (4, 64, 195),
+        (9, 40, 3),
     ];
     for &(m, n, k) in &shapes {
         for transposed_a in [false, true] {
@@ -55,6 +59,39 @@ fn check_gemm<R: Real>(isa: Isa, tol: f64) {
                     // Padding between rows is untouched.
                     if i + 1 < m {
                         assert_eq!(c[i * rsc + n], c0[i * rsc + n], "padding overwritten");
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Every tile — a block of many rows, the few-row tiles, the short-sum strips, the scalar edge —
+/// sums each output's products in order, one multiply-add after another: a row of a product has the
+/// bits of that row computed alone.
+fn check_gemm_rows_alone<R: Real>(isa: Isa) {
+    let mut rng = Rng::seed_from_u64(9);
+    for &(m, n, k) in &[(195, 64, 4), (195, 64, 1), (13, 80, 3), (4, 64, 195), (4, 70, 300), (9, 64, 64), (7, 19, 2)] {
+        for transposed_a in [false, true] {
+            let (rsa, csa) = if transposed_a { (1, m) } else { (k, 1) };
+            let a = random::<R>((m - 1) * rsa + (k - 1) * csa + 1, &mut rng);
+            let b = random::<R>(k * n, &mut rng);
+            for accumulate in [false, true] {
+                let c0 = random::<R>(m * n, &mut rng);
+                let mut c = c0.clone();
+                kernels::gemm(isa, m, n, k, &a, rsa, csa, &b, n, &mut c, n, accumulate);
+                for i in 0..m {
+                    let ai: Vec<R> = (0..k).map(|p| a[i * rsa + p * csa]).collect();
+                    let mut row = c0[i * n..(i + 1) * n].to_vec();
+                    kernels::gemm(isa, 1, n, k, &ai, k, 1, &b, n, &mut row, n, accumulate);
+                    for j in 0..n {
+                        assert_eq!(
+                            c[i * n + j].to_f64().to_bits(),
+                            row[j].to_f64().to_bits(),
+                            "{} {} gemm {m}×{n}×{k} t={transposed_a} acc={accumulate} [{i},{j}]: row alone",
+                            isa.name(),
+                            R::NAME
+                        );
                     }
                 }
             }
@@ -236,6 +273,8 @@ lab_testkit::lab_test! {
             check_gemm::<f64>(isa, 1e-14);
             check_gemm_nt::<f32>(isa, 2e-6);
             check_gemm_nt::<f64>(isa, 1e-14);
+            check_gemm_rows_alone::<f32>(isa);
+            check_gemm_rows_alone::<f64>(isa);
             check_gemm_nt_heads::<f32>(isa, 2e-6);
             check_gemm_nt_heads::<f64>(isa, 1e-14);
         }

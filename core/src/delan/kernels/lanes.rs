@@ -11,6 +11,8 @@ pub(crate) trait Lanes: Copy {
     type E: Copy + core::ops::Add<Output = Self::E> + core::ops::Mul<Output = Self::E> + Default;
     /// Elements per register.
     const W: usize;
+    /// Vector registers the instruction set has (what a kernel may keep live without spilling).
+    const REGS: usize = 16;
     /// All zeros.
     unsafe fn zero() -> Self;
     /// Broadcast the element at `p`.
@@ -106,7 +108,49 @@ unsafe fn block<V: Lanes, const MR: usize, const NR: usize, const FEW: bool>(
     }
 }
 
-/// Rows `0..m ≤ 3` of one column strip of width `NR·W`, in one broadcasts-first [`block`].
+/// Rows `0..m` of one column strip of width `NR·W` for a short sum (`K = kc ≤ 4`, known at compile
+/// time): the `K × NR` vectors of `B` are loaded once and stay in registers, and each row is `K`
+/// broadcasts and `K · NR` multiply-adds (in [`block`]'s order: the same bits). [`block`] re-loads
+/// `B` and re-starts its accumulators every few rows, which for four products per output cost half
+/// the speed (the first layer's four inputs, the heads' four outputs on the way back).
+#[inline(always)]
+unsafe fn strip_short<V: Lanes, const NR: usize, const K: usize>(
+    m: usize,
+    a: *const V::E,
+    rsa: usize,
+    csa: usize,
+    b: *const V::E,
+    rsb: usize,
+    c: *mut V::E,
+    rsc: usize,
+    accumulate: bool,
+) {
+    // SAFETY: forwarded from the caller; every offset stays inside the shapes.
+    unsafe {
+        let mut bv = [[V::zero(); NR]; K];
+        for (p, row) in bv.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = V::load(b.add(p * rsb + j * V::W));
+            }
+        }
+        for i in 0..m {
+            let mut acc = [V::zero(); NR];
+            for (p, row) in bv.iter().enumerate() {
+                let av = V::splat(a.add(i * rsa + p * csa));
+                for j in 0..NR {
+                    acc[j] = V::mul_add(av, row[j], acc[j]);
+                }
+            }
+            for (j, v) in acc.into_iter().enumerate() {
+                let cp = c.add(i * rsc + j * V::W);
+                V::store(cp, if accumulate { V::add(V::load(cp), v) } else { v });
+            }
+        }
+    }
+}
+
+/// Rows `0..m ≤ 3` (four with 32 registers) of one column strip of width `NR·W`, in one
+/// broadcasts-first [`block`].
 #[inline(always)]
 unsafe fn strip_few<V: Lanes, const NR: usize>(
     m: usize,
@@ -123,6 +167,7 @@ unsafe fn strip_few<V: Lanes, const NR: usize>(
     // SAFETY: forwarded from the caller; row offsets stay below `m`.
     unsafe {
         match m {
+            4 => block::<V, 4, NR, true>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
             3 => block::<V, 3, NR, true>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
             2 => block::<V, 2, NR, true>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
             _ => block::<V, 1, NR, true>(kc, a, rsa, csa, b, rsb, c, rsc, accumulate),
@@ -205,10 +250,24 @@ pub(crate) unsafe fn gemm<V: Lanes, const MR: usize, const NR: usize>(
             // A few rows (one configuration's value and tangent streams at control time): the
             // `MR × NR` tiles would leave most of the accumulators idle and the chains of dependent
             // multiply-adds too few to hide their latency; `3 × 4` tiles keep twelve chains busy.
-            if m <= 3 {
+            // (Four rows with 32 registers: 16 accumulators, 4 broadcasts and a vector of `B`.)
+            if m <= 3 || (m == 4 && V::REGS >= 32) {
                 while j + 4 * V::W <= n {
                     strip_few::<V, 4>(m, kc, ap, rsa, csa, bp.add(j), rsb, c.add(j), rsc, acc);
                     j += 4 * V::W;
+                }
+            }
+            // A short sum over many rows: `B`'s `kc × NR` vectors held in registers.
+            if kc <= 4 && kc * NR + NR + 1 <= V::REGS {
+                while j + NR * V::W <= n {
+                    let (bj, cj) = (bp.add(j), c.add(j));
+                    match kc {
+                        1 => strip_short::<V, NR, 1>(m, ap, rsa, csa, bj, rsb, cj, rsc, acc),
+                        2 => strip_short::<V, NR, 2>(m, ap, rsa, csa, bj, rsb, cj, rsc, acc),
+                        3 => strip_short::<V, NR, 3>(m, ap, rsa, csa, bj, rsb, cj, rsc, acc),
+                        _ => strip_short::<V, NR, 4>(m, ap, rsa, csa, bj, rsb, cj, rsc, acc),
+                    }
+                    j += NR * V::W;
                 }
             }
             while j + NR * V::W <= n {

@@ -10,7 +10,7 @@ use crate::delan::Real;
 use core::arch::x86_64::*;
 
 macro_rules! x86_lanes {
-    ($name:ident, $reg:ty, $t:ty, $w:expr,
+    ($name:ident, $reg:ty, $t:ty, $w:expr, regs = $regs:expr,
      zero = $zero:ident, splat = $splat:ident, load = $load:ident, store = $store:ident,
      fma = $fma:ident, add = $add:ident, mul = $mul:ident, sub = $sub:ident, div = $div:ident,
      sqrt = $sqrt:ident, max = $max:ident, hsum = |$v:ident| $hsum:expr
@@ -20,6 +20,7 @@ macro_rules! x86_lanes {
         impl Lanes for $name {
             type E = $t;
             const W: usize = $w;
+            const REGS: usize = $regs;
             #[inline(always)]
             unsafe fn zero() -> Self {
                 // SAFETY: only reached inside functions compiled with the feature.
@@ -99,6 +100,7 @@ x86_lanes!(
     __m256,
     f32,
     8,
+    regs = 16,
     zero = _mm256_setzero_ps,
     splat = _mm256_set1_ps,
     load = _mm256_loadu_ps,
@@ -122,6 +124,7 @@ x86_lanes!(
     __m256d,
     f64,
     4,
+    regs = 16,
     zero = _mm256_setzero_pd,
     splat = _mm256_set1_pd,
     load = _mm256_loadu_pd,
@@ -144,6 +147,7 @@ x86_lanes!(
     __m512,
     f32,
     16,
+    regs = 32,
     zero = _mm512_setzero_ps,
     splat = _mm512_set1_ps,
     load = _mm512_loadu_ps,
@@ -191,6 +195,7 @@ x86_lanes!(
     __m512d,
     f64,
     8,
+    regs = 32,
     zero = _mm512_setzero_pd,
     splat = _mm512_set1_pd,
     load = _mm512_loadu_pd,
