@@ -258,7 +258,7 @@ pub(crate) unsafe fn gemm<V: Lanes, const MR: usize, const NR: usize>(
                 }
             }
             // A short sum over many rows: `B`'s `kc × NR` vectors held in registers.
-            if kc <= 4 && kc * NR + NR + 1 <= V::REGS {
+            if kc <= 4 && kc * NR + NR < V::REGS {
                 while j + NR * V::W <= n {
                     let (bj, cj) = (bp.add(j), c.add(j));
                     match kc {
