@@ -668,14 +668,8 @@ impl<R: Real, const N: usize> Delan<R, N> {
             let (wi, wo) = (lay.widths[l], lay.widths[l + 1]);
             let g = &mut ga[..all * wo];
             let (d1, d2) = (&d1[l][..rows * wo], &d2[l][..rows * wo]);
-            kernels::act_backward(isa, N, &pre[l][..all * wo], d1, d2, g);
             let gbias = &mut grad[lay.bias[l]..lay.bias[l] + wo];
-            for r in 0..rows {
-                let gr = &g[r * wo..(r + 1) * wo];
-                for j in 0..wo {
-                    gbias[j] += gr[j];
-                }
-            }
+            kernels::act_backward(isa, N, &pre[l][..all * wo], d1, d2, g, gbias);
             let input: &[R] = if l == 0 { &x0[..all * wi] } else { &out[l - 1][..all * wi] };
             {
                 let gw = &mut grad[lay.weight[l]..lay.weight[l] + wi * wo];

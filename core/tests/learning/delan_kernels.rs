@@ -199,7 +199,19 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
         // Tangents and the backward combination against their definitions.
         let g0 = random::<R>((n_tan + 1) * n, &mut rng);
         let mut g = g0.clone();
-        kernels::act_backward(isa, n_tan, &u, &d1, &d2, &mut g);
+        let gbias0 = random::<R>(w, &mut rng);
+        let mut gbias = gbias0.clone();
+        kernels::act_backward(isa, n_tan, &u, &d1, &d2, &mut g, &mut gbias);
+        let mut g_alone = g0.clone();
+        kernels::act_backward(isa, n_tan, &u, &d1, &d2, &mut g_alone, &mut []);
+        assert!(g == g_alone, "{}: the bias gradient changes the adjoints", isa.name());
+        for j in 0..w {
+            let mut want = gbias0[j];
+            for r in 0..rows {
+                want += g[r * w + j]; // in row order, in R: the same bits
+            }
+            assert_eq!(gbias[j].to_f64().to_bits(), want.to_f64().to_bits(), "{} bias gradient [{j}]", isa.name());
+        }
         for e in 0..n {
             let mut want = d1[e].to_f64() * g0[e].to_f64();
             for k in 0..n_tan {

@@ -145,9 +145,11 @@ pub(crate) fn forward<R: Real>(
 
 /// Backward through one layer's activation, in place. On entry `g = [h̄ ; t̄_1 … t̄_n_tan]` (blocks of
 /// `len(d1)`), `u = [· ; u_1 … u_n_tan]` (the tangent pre-activations, same layout); on exit
-/// `g = [ā ; ū_1 …]` with `ā = σ' ⊙ h̄ + σ'' ⊙ Σ_k u_k ⊙ t̄_k` and `ū_k = σ' ⊙ t̄_k`.
+/// `g = [ā ; ū_1 …]` with `ā = σ' ⊙ h̄ + σ'' ⊙ Σ_k u_k ⊙ t̄_k` and `ū_k = σ' ⊙ t̄_k`; and the layer's
+/// bias gradient `gbias[j] += Σ_r ā[r·w + j]` over the rows of width `w = len(gbias)`, in row order
+/// (nothing for an empty `gbias`).
 #[inline(always)]
-pub(crate) fn backward<R: Real>(n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R]) {
+pub(crate) fn backward<R: Real>(n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R], gbias: &mut [R]) {
     let n = d1.len();
     let d2 = &d2[..n];
     let (gv, gt) = g.split_at_mut(n);
@@ -160,6 +162,14 @@ pub(crate) fn backward<R: Real>(n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &m
         for e in 0..n {
             gv[e] += d2[e] * (uk[e] * tk[e]);
             tk[e] *= d1[e];
+        }
+    }
+    let w = gbias.len();
+    if w > 0 {
+        for row in gv.chunks_exact(w) {
+            for j in 0..w {
+                gbias[j] += row[j];
+            }
         }
     }
 }

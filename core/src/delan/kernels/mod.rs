@@ -405,17 +405,20 @@ pub(crate) fn run_kernel<K: Kernel>(isa: Isa, k: &mut K) {
 
 /// Backward through one layer's activation, in place. On entry `g = [h̄ ; t̄_1 … t̄_n_tan]` (blocks of
 /// `len(d1)`), `u = [· ; u_1 … u_n_tan]` (the tangent pre-activations, same layout); on exit
-/// `g = [ā ; ū_1 …]` with `ā = σ' ⊙ h̄ + σ'' ⊙ Σ_k u_k ⊙ t̄_k` and `ū_k = σ' ⊙ t̄_k`.
+/// `g = [ā ; ū_1 …]` with `ā = σ' ⊙ h̄ + σ'' ⊙ Σ_k u_k ⊙ t̄_k` and `ū_k = σ' ⊙ t̄_k`; and the layer's
+/// bias gradient `gbias[j] += Σ_r ā[r·w + j]` over the rows of width `w = len(gbias)`, in row order
+/// (nothing for an empty `gbias`).
 #[allow(unused_unsafe)] // no unsafe arm on targets without SIMD dispatch
-pub fn act_backward<R: Real>(isa: Isa, n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R]) {
+pub fn act_backward<R: Real>(isa: Isa, n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R], gbias: &mut [R]) {
+    assert!(gbias.is_empty() || d1.len() % gbias.len() == 0, "act_backward: rows of width len(gbias)");
     // SAFETY: each arm runs only where its instruction set is available.
     unsafe {
         match isa {
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 if detected() >= 2 => x86::act_backward_avx512(n_tan, u, d1, d2, g),
+            Isa::Avx512 if detected() >= 2 => x86::act_backward_avx512(n_tan, u, d1, d2, g, gbias),
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 if detected() >= 1 => x86::act_backward_avx2(n_tan, u, d1, d2, g),
-            _ => act::backward(n_tan, u, d1, d2, g),
+            Isa::Avx2 if detected() >= 1 => x86::act_backward_avx2(n_tan, u, d1, d2, g, gbias),
+            _ => act::backward(n_tan, u, d1, d2, g, gbias),
         }
     }
 }

@@ -303,8 +303,8 @@ macro_rules! wrappers {
         /// # Safety
         /// The CPU must support the feature.
         #[target_feature(enable = $feat)]
-        pub(crate) unsafe fn $act_b<R: Real>(n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R]) {
-            super::act::backward(n_tan, u, d1, d2, g)
+        pub(crate) unsafe fn $act_b<R: Real>(n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R], gbias: &mut [R]) {
+            super::act::backward(n_tan, u, d1, d2, g, gbias)
         }
     };
 }
