@@ -38,9 +38,15 @@ pub struct Args {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
-    /// Timed training steps (batch 512 each).
-    #[arg(long, default_value_t = 300)]
+    /// Timed training steps (batch 512 each). The default, ≈ 0.25 s on two threads, is a window like
+    /// the JAX anchor's (300 steps, ≈ 0.3 s): one of 300 steps (≈ 40 ms) moved by a third with a
+    /// single hiccup of the VM.
+    #[arg(long, default_value_t = 2000)]
     steps: u64,
+    /// Untimed training steps first, for at least this long (ms): the threads, caches and clocks
+    /// settle (the JAX anchor's first, compiling step is untimed too).
+    #[arg(long, default_value_t = 200)]
+    warmup_ms: u64,
     /// Timed single-state evaluations.
     #[arg(long, default_value_t = 20_000)]
     evals: usize,
@@ -127,7 +133,10 @@ pub fn run(args: Args) -> CliResult {
     let time_training = |threads: usize| {
         let mut b = TrainBench::new(0);
         let mut exec = Threads::new(threads);
-        b.run_with(10, &mut exec);
+        let warm = Instant::now();
+        while warm.elapsed().as_millis() < u128::from(args.warmup_ms) {
+            b.run_with(10, &mut exec);
+        }
         let mut steps_us = Vec::with_capacity(args.steps as usize);
         let mut loss = f64::NAN;
         let t0 = Instant::now();
