@@ -6,6 +6,15 @@ const { DelanTrain, DelanEval, delan_kernels, delan_multiply_add_peak } = requir
 const steps = Number(process.argv[2] ?? 300);
 const evals = Number(process.argv[3] ?? 20000);
 const train = new DelanTrain(0);
+// Untimed steps for 300 ms first (on a trainer of their own, so that the timed one's loss does not
+// depend on them): V8 runs new wasm code from its baseline compiler (Liftoff) until the optimising
+// tier (TurboFan) has compiled it in the background; ten steps timed part of that (and measured
+// ≈ 12 % less). The JAX anchor's first, compiling step is untimed too.
+{
+  const warm = new DelanTrain(1);
+  for (const w0 = performance.now(); performance.now() - w0 < 300;) warm.run(10);
+  warm.free();
+}
 train.run(10);
 let t0 = performance.now();
 const loss = train.run(steps);

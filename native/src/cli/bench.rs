@@ -131,12 +131,15 @@ pub fn run(args: Args) -> CliResult {
     // Samples/s, the last loss, the 5th percentile of the step times (µs: the machine's undisturbed
     // speed, when the VM's other tenants move the mean) and the products' FLOP per sample.
     let time_training = |threads: usize| {
-        let mut b = TrainBench::new(0);
         let mut exec = Threads::new(threads);
-        let warm = Instant::now();
-        while warm.elapsed().as_millis() < u128::from(args.warmup_ms) {
-            b.run_with(10, &mut exec);
+        // The warm-up on a trainer of its own, so that the timed one's loss does not depend on it.
+        let mut warm = TrainBench::new(1);
+        let t_warm = Instant::now();
+        while t_warm.elapsed().as_millis() < u128::from(args.warmup_ms) {
+            warm.run_with(10, &mut exec);
         }
+        let mut b = TrainBench::new(0);
+        b.run_with(10, &mut exec);
         let mut steps_us = Vec::with_capacity(args.steps as usize);
         let mut loss = f64::NAN;
         let t0 = Instant::now();
