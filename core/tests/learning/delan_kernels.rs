@@ -212,6 +212,16 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
             }
             assert_eq!(gbias[j].to_f64().to_bits(), want.to_f64().to_bits(), "{} bias gradient [{j}]", isa.name());
         }
+        // Bit for bit, the element's operations in their order (in R): ā = ((h̄ σ') + σ''(u₁ t̄₁)) + σ''(u₂ t̄₂).
+        for e in 0..n {
+            let mut a = g0[e] * d1[e];
+            for k in 0..n_tan {
+                let o = (k + 1) * n + e;
+                a += d2[e] * (u[o] * g0[o]);
+                assert_eq!(g[o].to_f64().to_bits(), (g0[o] * d1[e]).to_f64().to_bits(), "{} ū [{o}]", isa.name());
+            }
+            assert_eq!(g[e].to_f64().to_bits(), a.to_f64().to_bits(), "{} ā [{e}]", isa.name());
+        }
         for e in 0..n {
             let mut want = d1[e].to_f64() * g0[e].to_f64();
             for k in 0..n_tan {
