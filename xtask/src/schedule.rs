@@ -462,8 +462,8 @@ mod tests {
         let logs = crate::tools::workspace_root().join("target/xtask-schedule-test-cpu");
         let (timings, r) = lanes(&jobs, &logs, |name, out| {
             let mut c = Command::new("sh");
-            // `busy`: a grandchild counts to 300 000 in the shell (≈ 0.7 s of CPU on the EPYC, however
-            // loaded the machine); `idle`: sleeps half a second.
+            // `busy`: a grandchild counts to 300 000 in the shell (≈ 0.7 s of CPU on the Zen 3 EPYC,
+            // 0.2 s on the Zen 5 one, however loaded the machine); `idle`: sleeps half a second.
             let script =
                 if name == "busy" { "sh -c 'i=0; while [ $i -lt 300000 ]; do i=$((i+1)); done'" } else { "sleep 0.5" };
             c.args(["-c", script]);
@@ -471,7 +471,9 @@ mod tests {
         });
         r.unwrap();
         let cpu = |n: &str| timings.iter().find(|t| t.0 == n).unwrap().2;
-        assert!(cpu("busy") > 0.2, "{timings:?}");
+        // The grandchild's CPU time is counted (a machine-independent margin: the count took 0.2 s on
+        // the fastest machine yet, the sleeping step's shell a few ms).
+        assert!(cpu("busy") > 0.05 && cpu("busy") > 20.0 * cpu("idle"), "{timings:?}");
         assert!(cpu("idle") < 0.1, "{timings:?}");
     }
 
