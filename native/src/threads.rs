@@ -6,9 +6,13 @@
 //! while before it blocks: on a virtual machine an idle vCPU halts, and waking it (a futex wake-up, an
 //! inter-processor interrupt through the hypervisor) cost ≈ 44 µs per step of ≈ 175 µs on two threads
 //! when both sides blocked on channels (BENCHMARKS.md, "DeLaN training"). A helper spins for
-//! [`HELPER_SPIN`] after its last job — longer than the serial part between two steps — and then
-//! sleeps on a condition variable; the caller spins while its helpers finish and yields the CPU after
-//! [`CALLER_SPIN`], so that an over-subscribed machine still makes progress.
+//! [`HELPER_SPIN`] after its last job — ten times the serial part between two steps — and then
+//! sleeps on a condition variable; the caller spins while its helpers finish and parks after
+//! [`CALLER_SPIN`] (the helper unparks it), so that its CPU goes idle and the scheduler may move a
+//! helper that another process keeps waiting there. A helper found late stops spinning until it has
+//! been on time for a while ([`Threads`]), and where the threads outnumber the CPUs this process may
+//! use (`available_parallelism`: affinity masks and cgroup quotas) nobody spins — a spinning thread
+//! would hold the CPU its partner needs (two threads on one CPU took 4 ms a step instead of 0.24).
 //!
 //! Each job borrows the step's data; [`Executor::execute`] does not return — not even by unwinding —
 //! before every helper has finished its job and dropped it, which is what makes handing those borrows
@@ -19,22 +23,23 @@ use lab_core::delan::train::Executor;
 use lab_core::delan::Real;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
-use std::thread::JoinHandle;
+use std::thread::{JoinHandle, Thread};
 use std::time::{Duration, Instant};
 
 type Job = Box<dyn FnOnce() + Send + 'static>;
 
 /// How long a helper polls for its next job before it sleeps.
-pub const HELPER_SPIN: Duration = Duration::from_millis(2);
+pub const HELPER_SPIN: Duration = Duration::from_micros(100);
 
-/// How long the caller polls for its helpers' results before it yields between polls.
-pub const CALLER_SPIN: Duration = Duration::from_millis(2);
+/// How long the caller polls for its helpers' results before it parks (a helper normally finishes
+/// within a few µs of the caller; waiting longer means it is not running).
+pub const CALLER_SPIN: Duration = Duration::from_micros(50);
 
 /// What the caller and one helper share.
 #[derive(Default)]
 struct Mailbox {
-    /// The job for the helper (taken by it under the lock).
-    job: Mutex<Option<Job>>,
+    /// The job for the helper and the thread to unpark when it is done (taken under the lock).
+    job: Mutex<Option<(Job, Thread)>>,
     /// Wakes a sleeping helper.
     wake: Condvar,
     /// Jobs posted so far.
@@ -45,6 +50,9 @@ struct Mailbox {
     failed: AtomicBool,
     /// The helper is to exit.
     shutdown: AtomicBool,
+    /// How long the helper polls before it sleeps, in ns: [`HELPER_SPIN`], or zero where the CPUs
+    /// are too few to spin or the caller found the helper late (see [`Threads`]).
+    spin_ns: AtomicU64,
 }
 
 impl Mailbox {
@@ -53,11 +61,12 @@ impl Mailbox {
         let mut seen = 0;
         loop {
             let start = Instant::now();
+            let spin = Duration::from_nanos(self.spin_ns.load(Ordering::Relaxed));
             let mut polls = 0u32;
             while self.posted.load(Ordering::Acquire) == seen && !self.shutdown.load(Ordering::Acquire) {
                 std::hint::spin_loop();
                 polls = polls.wrapping_add(1);
-                if polls % 64 == 0 && start.elapsed() > HELPER_SPIN {
+                if polls % 64 == 0 && start.elapsed() >= spin {
                     break;
                 }
             }
@@ -68,13 +77,15 @@ impl Mailbox {
                 }
                 slot.take()
             };
-            let Some(job) = job else { return };
+            let Some((job, caller)) = job else { return };
             seen += 1;
             if std::panic::catch_unwind(std::panic::AssertUnwindSafe(job)).is_err() {
                 self.failed.store(true, Ordering::Release);
             }
             // The job (and its borrows) is gone before this is published.
             self.finished.store(seen, Ordering::Release);
+            // A no-op unless the caller has stopped polling and parked.
+            caller.unpark();
         }
     }
 }
@@ -82,12 +93,26 @@ impl Mailbox {
 struct Helper {
     mailbox: Arc<Mailbox>,
     handle: Option<JoinHandle<()>>,
+    /// Steps in a row the caller found this helper done within [`CALLER_SPIN`].
+    on_time: u32,
+    /// Whether the helper spins between jobs now.
+    spinning: bool,
 }
 
+/// Steps in a row a helper must finish on time before it spins again after it was late.
+const ON_TIME_TO_SPIN: u32 = 64;
+
 /// Runs the shards of a batch on `threads` threads (1 = serially on the caller).
+///
+/// A helper that another process keeps off its CPU makes the caller wait past [`CALLER_SPIN`]; it
+/// then stops spinning between jobs (spinning would spend its share of that CPU) until it has been on
+/// time for [`ON_TIME_TO_SPIN`] steps in a row. With a busy loop pinned to one of two CPUs that gave
+/// 2.04 M samples/s (one thread's speed) instead of 1.45 M with a spinning helper.
 pub struct Threads {
     threads: usize,
     helpers: Vec<Helper>,
+    /// Whether the threads may spin at all (no more threads than CPUs).
+    can_spin: bool,
 }
 
 impl std::fmt::Debug for Threads {
@@ -100,18 +125,22 @@ impl Threads {
     /// An executor on `threads` threads (at least one), starting `threads − 1` helpers.
     pub fn new(threads: usize) -> Self {
         let threads = threads.max(1);
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let can_spin = cpus >= threads;
         let helpers = (1..threads)
             .map(|i| {
+                let spin = if can_spin { HELPER_SPIN } else { Duration::ZERO };
                 let mailbox = Arc::new(Mailbox::default());
+                mailbox.spin_ns.store(spin.as_nanos() as u64, Ordering::Relaxed);
                 let served = Arc::clone(&mailbox);
                 let handle = std::thread::Builder::new()
                     .name(format!("delan-shard-{i}"))
                     .spawn(move || served.serve())
                     .expect("cannot start a training thread");
-                Helper { mailbox, handle: Some(handle) }
+                Helper { mailbox, handle: Some(handle), on_time: 0, spinning: can_spin }
             })
             .collect();
-        Self { threads, helpers }
+        Self { threads, helpers, can_spin }
     }
 }
 
@@ -133,12 +162,15 @@ impl Drop for Threads {
 /// helpers end before `execute` returns or unwinds.
 struct WaitForHelpers<'a> {
     helpers: &'a [Helper],
+    spin: Duration,
 }
 
 impl WaitForHelpers<'_> {
-    fn wait(&self) {
+    /// Wait for every helper; returns, per helper, whether it was done within the spin.
+    fn wait(&self) -> [bool; MAX_REPORTED] {
         let start = Instant::now();
-        for h in self.helpers {
+        let mut on_time = [true; MAX_REPORTED];
+        for (i, h) in self.helpers.iter().enumerate() {
             let m = &h.mailbox;
             let mut polls = 0u32;
             while m.finished.load(Ordering::Acquire) != m.posted.load(Ordering::Relaxed) {
@@ -148,15 +180,24 @@ impl WaitForHelpers<'_> {
                     break;
                 }
                 polls = polls.wrapping_add(1);
-                if polls % 64 == 0 && start.elapsed() > CALLER_SPIN {
-                    std::thread::yield_now();
+                if polls % 64 == 0 && start.elapsed() >= self.spin {
+                    // Unparked when the helper finishes (the timeout only bounds a lost race with
+                    // a helper that stopped).
+                    if let Some(t) = on_time.get_mut(i) {
+                        *t = false;
+                    }
+                    std::thread::park_timeout(Duration::from_millis(10));
                 } else {
                     std::hint::spin_loop();
                 }
             }
         }
+        on_time
     }
 }
+
+/// Helpers whose punctuality [`WaitForHelpers::wait`] reports (the others always spin as set).
+const MAX_REPORTED: usize = 8;
 
 impl Drop for WaitForHelpers<'_> {
     fn drop(&mut self) {
@@ -172,14 +213,15 @@ impl Executor for Threads {
     fn execute<R: Real, const N: usize>(&mut self, jobs: &mut [(ShardInput<'_, R, N>, &mut ShardOutput<R>)]) {
         let Some(((inp0, out0), rest)) = jobs.split_first_mut() else { return };
         let (posted, local) = rest.split_at_mut(rest.len().min(self.helpers.len()));
-        let wait = WaitForHelpers { helpers: &self.helpers[..posted.len()] };
+        let spin = if self.can_spin { CALLER_SPIN } else { Duration::ZERO };
+        let wait = WaitForHelpers { helpers: &self.helpers[..posted.len()], spin };
         for (h, (inp, out)) in wait.helpers.iter().zip(posted.iter_mut()) {
             let job: Box<dyn FnOnce() + Send + '_> = Box::new(move || shard_gradient(inp, out));
             // SAFETY: the job borrows data that lives until this call returns; `wait` blocks (also
             // during unwinding) until the helper has run and dropped the job.
             let job: Job = unsafe { std::mem::transmute::<Box<dyn FnOnce() + Send + '_>, Job>(job) };
             let m = &h.mailbox;
-            *m.job.lock().unwrap_or_else(|e| e.into_inner()) = Some(job);
+            *m.job.lock().unwrap_or_else(|e| e.into_inner()) = Some((job, std::thread::current()));
             m.posted.fetch_add(1, Ordering::Release);
             m.wake.notify_one();
         }
@@ -187,8 +229,20 @@ impl Executor for Threads {
         for (inp, out) in local.iter_mut() {
             shard_gradient(inp, out);
         }
-        wait.wait();
+        let on_time = wait.wait();
+        let n_posted = wait.helpers.len();
         drop(wait);
+        if self.can_spin {
+            for (h, ok) in self.helpers[..n_posted].iter_mut().zip(on_time) {
+                h.on_time = if ok { h.on_time.saturating_add(1) } else { 0 };
+                let spin = h.spinning && ok || h.on_time >= ON_TIME_TO_SPIN;
+                if spin != h.spinning {
+                    h.spinning = spin;
+                    let ns = if spin { HELPER_SPIN.as_nanos() as u64 } else { 0 };
+                    h.mailbox.spin_ns.store(ns, Ordering::Relaxed);
+                }
+            }
+        }
         let stopped = self.helpers.iter().any(|h| {
             let m = &h.mailbox;
             m.finished.load(Ordering::Acquire) != m.posted.load(Ordering::Relaxed)
