@@ -368,6 +368,7 @@ pub fn add_weight_decay<R: Real, const N: usize>(net: &Delan<R, N>, weight_decay
 /// `Σ x²` in `f64`, in eight interleaved partial sums added pairwise at the end: a fixed order (the
 /// same bits on every target) that the compiler vectorises, where one running sum is a chain of
 /// dependent additions (≈ 3 µs of the serial part of a step for the paper's ≈ 4 700 weights).
+#[inline(always)]
 pub fn sum_of_squares<R: Real>(x: &[R]) -> f64 {
     let mut acc = [0.0_f64; 8];
     let chunks = x.chunks_exact(8);
@@ -383,6 +384,51 @@ pub fn sum_of_squares<R: Real>(x: &[R]) -> f64 {
         *a += v * v;
     }
     ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+}
+
+/// A step's gradient from its shards': `grad` (the first shard's) plus the others' in shard order,
+/// plus the weight decay `2 λ θ` on the network parameters (as [`add_weight_decay`]); returns `Σ θ²`
+/// of those and whether every element of the sum is finite. The same passes, in the same order, as
+/// the loops they replace, compiled for `isa` (the serial part of a step, between the shards).
+pub(crate) fn reduce_shards<R: Real, const N: usize>(
+    isa: Isa,
+    net: &Delan<R, N>,
+    weight_decay: f64,
+    grad: &mut [R],
+    rest: &[ShardOutput<R>],
+) -> (f64, bool) {
+    let nf = net.layout().friction;
+    let mut k =
+        Reduce { grad, rest, params: &net.params()[..nf], wd: R::from_f64(2.0 * weight_decay), l2: 0.0, finite: true };
+    kernels::run_kernel(isa, &mut k);
+    (k.l2, k.finite)
+}
+
+/// [`reduce_shards`]' passes.
+struct Reduce<'a, R: Real> {
+    grad: &'a mut [R],
+    rest: &'a [ShardOutput<R>],
+    params: &'a [R],
+    wd: R,
+    l2: f64,
+    finite: bool,
+}
+
+impl<R: Real> kernels::Kernel for Reduce<'_, R> {
+    #[inline(always)]
+    fn run(&mut self) {
+        for o in self.rest {
+            for (g, x) in self.grad.iter_mut().zip(&o.grad) {
+                *g += *x;
+            }
+        }
+        for (g, p) in self.grad.iter_mut().zip(self.params) {
+            *g += self.wd * *p;
+        }
+        self.l2 = sum_of_squares(self.params);
+        // Without short-circuiting, so that it vectorises.
+        self.finite = self.grad.iter().fold(true, |ok, g| ok & g.is_finite());
+    }
 }
 
 /// The whole loss of `pairs` as one batch and its gradient (every term, weight decay included),

@@ -703,18 +703,15 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         let lr = self.learning_rate();
         let npairs = self.batch.len();
         let (first, rest) = self.outputs.split_at_mut(1);
+        let rest = &rest[..shards - 1];
         let grad = &mut first[0].grad;
         let mut sums = first[0].sums;
-        for o in rest.iter().take(shards - 1) {
-            for (g, x) in grad.iter_mut().zip(&o.grad) {
-                *g += *x;
-            }
+        for o in rest {
             sums.add(&o.sums);
         }
-        let l2 = super::grad::add_weight_decay(&self.net, self.weights.weight_decay, grad);
+        let (l2, finite) =
+            super::grad::reduce_shards(kernels::current(), &self.net, self.weights.weight_decay, grad, rest);
         let terms = LossTerms::from_sums(&sums, &self.weights, l2);
-        // Without short-circuiting, so that it vectorises.
-        let finite = grad.iter().fold(true, |ok, g| ok & g.is_finite());
         if !guard_allows(
             &mut self.guard,
             &self.config.recovery,
