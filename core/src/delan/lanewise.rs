@@ -10,6 +10,7 @@
 //! between, and no multiply-add is fused — so a lane's results are the scalar results' bits (test
 //! `delan_grad_packed_mechanics_give_the_scalar_bits`).
 
+use super::real::Arithmetic;
 use super::Real;
 use core::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
@@ -21,18 +22,7 @@ pub(crate) const PACK: usize = 8;
 /// and for [`Pack`]s of them. Comparisons give a [`Mask`](Self::Mask) (`bool` for a scalar) that
 /// [`lw_select`](Self::lw_select) consumes, so the code has no branches on values. (The `lw_` prefix
 /// keeps the names apart from [`Real`]'s methods on the same scalars.)
-pub(crate) trait Lanewise:
-    Copy
-    + Add<Output = Self>
-    + Sub<Output = Self>
-    + Mul<Output = Self>
-    + Div<Output = Self>
-    + Neg<Output = Self>
-    + AddAssign
-    + SubAssign
-    + MulAssign
-    + DivAssign
-{
+pub(crate) trait Lanewise: Arithmetic {
     /// The scalar of one lane.
     type Elem: Real;
     /// The result of a comparison, one truth value per lane.

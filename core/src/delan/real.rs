@@ -20,19 +20,10 @@ mod sealed {
     impl Sealed for f64 {}
 }
 
-/// A floating-point scalar the DeLaN network can run in (`f32` or `f64`; sealed: no other type can
-/// implement it).
-pub trait Real:
-    sealed::Sealed
-    + Copy
-    + Default
-    + Debug
-    + Display
-    + PartialEq
-    + PartialOrd
-    + Send
-    + Sync
-    + 'static
+/// The arithmetic operators, by value and in place: what a [`Real`] and a pack of them
+/// (`lanewise::Pack`) share.
+pub trait Arithmetic:
+    Copy
     + Add<Output = Self>
     + Sub<Output = Self>
     + Mul<Output = Self>
@@ -42,6 +33,36 @@ pub trait Real:
     + SubAssign
     + MulAssign
     + DivAssign
+{
+}
+
+impl<T> Arithmetic for T where
+    T: Copy
+        + Add<Output = T>
+        + Sub<Output = T>
+        + Mul<Output = T>
+        + Div<Output = T>
+        + Neg<Output = T>
+        + AddAssign
+        + SubAssign
+        + MulAssign
+        + DivAssign
+{
+}
+
+/// A floating-point scalar the DeLaN network can run in (`f32` or `f64`; sealed: no other type can
+/// implement it).
+pub trait Real:
+    sealed::Sealed
+    + Arithmetic
+    + Default
+    + Debug
+    + Display
+    + PartialEq
+    + PartialOrd
+    + Send
+    + Sync
+    + 'static
     + Serialize
     + DeserializeOwned
 {
