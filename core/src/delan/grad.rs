@@ -356,13 +356,7 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
 
 /// Add the weight-decay gradient `2 λ θ` (network parameters only) to `grad`; returns `Σ θ²`.
 pub fn add_weight_decay<R: Real, const N: usize>(net: &Delan<R, N>, weight_decay: f64, grad: &mut [R]) -> f64 {
-    let nf = net.layout().friction;
-    let wd = R::from_f64(2.0 * weight_decay);
-    let params = &net.params()[..nf];
-    for (g, p) in grad[..nf].iter_mut().zip(params) {
-        *g += wd * *p;
-    }
-    sum_of_squares(params)
+    reduce_shards(kernels::current(), net, weight_decay, grad, &[]).0
 }
 
 /// `Σ x²` in `f64`, in eight interleaved partial sums added pairwise at the end: a fixed order (the
@@ -387,7 +381,7 @@ pub fn sum_of_squares<R: Real>(x: &[R]) -> f64 {
 }
 
 /// A step's gradient from its shards': `grad` (the first shard's) plus the others' in shard order,
-/// plus the weight decay `2 λ θ` on the network parameters (as [`add_weight_decay`]); returns `Σ θ²`
+/// plus the weight decay `2 λ θ` on the network parameters; returns `Σ θ²`
 /// of those and whether every element of the sum is finite. The same passes, in the same order, as
 /// the loops they replace, compiled for `isa` (the serial part of a step, between the shards).
 pub(crate) fn reduce_shards<R: Real, const N: usize>(
