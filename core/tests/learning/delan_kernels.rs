@@ -165,9 +165,12 @@ fn reference_act(act: Activation, x: f64) -> (f64, f64, f64) {
 
 fn check_activation<R: Real>(isa: Isa, tol: f64) {
     let mut rng = Rng::seed_from_u64(7);
-    let (rows, w) = (5, 37);
-    let n = rows * w;
-    for act in [Activation::Softplus, Activation::Tanh] {
+    // Widths with a remainder after whole registers (37) and after whole groups of registers (70:
+    // the AVX-512 softplus takes four registers, 64 elements, at a time).
+    for ((rows, w), act) in
+        [(5, 37), (3, 70)].into_iter().flat_map(|s| [(s, Activation::Softplus), (s, Activation::Tanh)])
+    {
+        let n = rows * w;
         let mut pre: Vec<R> = (0..n).map(|_| R::from_f64(rng.uniform_range(-12.0, 12.0))).collect();
         pre[0] = R::from_f64(0.0);
         pre[1] = R::from_f64(-1e-6);

@@ -1,6 +1,8 @@
 //! Element-wise activation kernels: `σ`, `σ'` and `σ''` in one pass, the tangent products and the
 //! backward combination. Branch-free scalar code that the compiler vectorises for whichever
-//! instruction set the calling wrapper is compiled for.
+//! instruction set the calling wrapper is compiled for: the portable definitions, and the kernels of
+//! every path without an explicit-lane version (x86's `f32` softplus forward and every SIMD backward
+//! pass are in the private `lanes` module).
 
 use crate::delan::config::Activation;
 use crate::delan::lanewise::Lanewise;

@@ -49,6 +49,215 @@ pub(crate) trait Lanes: Copy {
     unsafe fn max(a: Self, b: Self) -> Self;
 }
 
+/// The lane operations of the `f32` activation kernel ([`softplus3`]) beyond [`Lanes`].
+#[cfg(target_arch = "x86_64")]
+pub(crate) trait Lanes32: Lanes<E = f32> {
+    /// `|a|` per lane.
+    unsafe fn abs(a: Self) -> Self;
+    /// `if x >= 0 { a } else { b }` per lane (`a` for `x = −0`, `b` for a NaN `x`).
+    unsafe fn select_nonneg(x: Self, a: Self, b: Self) -> Self;
+    /// `p · 2ⁿ` per lane, for lanes of `n` that hold integers in `[−126, 0]`.
+    unsafe fn mul_pow2(p: Self, n: Self) -> Self;
+}
+
+/// `f32` constants of [`softplus3`]: `1.5 · 2²³` (adding it rounds to an integer), `ln 2` in two
+/// parts (`n · LN2_HI` is exact for `|n| < 2⁹`).
+#[cfg(target_arch = "x86_64")]
+const MAGIC_32: f32 = 12_582_912.0;
+#[cfg(target_arch = "x86_64")]
+const LN2_HI_32: f32 = 0.693_145_75;
+#[cfg(target_arch = "x86_64")]
+const LN2_LO_32: f32 = 1.428_606_8e-6;
+
+/// `(σ(x), σ'(x), σ''(x))` for softplus, one register of `f32` lanes, written for instruction sets with
+/// a fused multiply-add (the polynomials are Horner chains of [`Lanes::mul_add`]):
+///
+/// * `e = e^−|x|` by `2ⁿ e^f`, `n = round(−|x| log₂e)`, `|f| ≤ ln 2 / 2`, `e^f` by its Taylor series to
+///   degree 7 (truncation below 5e-9, relative), `−|x|` clamped at `−87` (`2ⁿ` stays normal);
+/// * `σ' = sigmoid(|x|) = 1 / (1 + e)` for `x ≥ 0` (else `e / (1 + e)`) and `ln(1 + e) = 2 atanh(s)`,
+///   `s = e / (2 + e) ∈ [0, 1/3]`, from one division `1 / ((1 + e)(2 + e))`; `atanh(s) / s` by its
+///   series to `s¹²` (truncation below 1.1e-8, relative: accurate for small `e` too);
+/// * `σ = max(x, 0) + ln(1 + e)`, `σ'' = e / (1 + e)²`.
+///
+/// About 40 operations a register against the ≈ 65 of the portable [`softplus3`](super::act::softplus3)
+/// (which avoids fused multiply-adds and so needs twice the polynomial operations). NaN inputs behave as
+/// there (`max` returns its second argument).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) unsafe fn softplus3<V: Lanes32, const U: usize>(x: [V; U]) -> [[V; U]; 3] {
+    // Each stage over all `U` registers before the next: `U` independent chains in program order
+    // (one register at a time, the Horner chains' latency was the bound).
+    let each = |f: &dyn Fn(usize) -> V| -> [V; U] { core::array::from_fn(f) };
+    // SAFETY: the caller guarantees the instruction set.
+    unsafe {
+        let c = |v: f32| V::splat(&v);
+        let zero = V::zero();
+        let one = c(1.0);
+        let y = each(&|i| V::max(V::sub(zero, V::abs(x[i])), c(-87.0)));
+        let k = each(&|i| V::add(V::mul(y[i], c(core::f32::consts::LOG2_E)), c(MAGIC_32)));
+        let n = each(&|i| V::sub(k[i], c(MAGIC_32)));
+        let f = each(&|i| V::mul_add(n[i], c(-LN2_HI_32), y[i]));
+        let f = each(&|i| V::mul_add(n[i], c(-LN2_LO_32), f[i]));
+        let mut p = [c(1.0 / 5040.0); U];
+        for coef in [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+            p = each(&|i| V::mul_add(p[i], f[i], c(coef)));
+        }
+        let e = each(&|i| V::mul_pow2(p[i], n[i]));
+        let a = each(&|i| V::add(one, e[i]));
+        let b = each(&|i| V::add(c(2.0), e[i]));
+        let inv = each(&|i| V::div(one, V::mul(a[i], b[i])));
+        let r = each(&|i| V::mul(b[i], inv[i]));
+        let s = each(&|i| V::mul(V::mul(e[i], a[i]), inv[i]));
+        let z = each(&|i| V::mul(s[i], s[i]));
+        let mut q = [c(1.0 / 13.0); U];
+        for coef in [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0] {
+            q = each(&|i| V::mul_add(q[i], z[i], c(coef)));
+        }
+        let s0 = each(&|i| V::add(V::max(x[i], zero), V::mul(V::add(s[i], s[i]), q[i])));
+        let er = each(&|i| V::mul(e[i], r[i]));
+        let s1 = each(&|i| V::select_nonneg(x[i], r[i], er[i]));
+        let s2 = each(&|i| V::mul(er[i], r[i]));
+        [s0, s1, s2]
+    }
+}
+
+/// The softplus activation pass of [`super::act::forward`] for `f32`, a register of `V` at a time
+/// ([`softplus3`]), the tangent products `t_k = σ' ⊙ u_k` from the register of `σ'`; a row's last
+/// `w mod W` elements one lane at a time ([`Scalar`]).
+///
+/// # Safety
+/// The instruction set of `V`; the slices as [`super::act::forward`] asserts them.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe fn softplus_forward<V: Lanes32, const U: usize>(
+    rows: usize,
+    w: usize,
+    pre: &[f32],
+    bias: &[f32],
+    h: &mut [f32],
+    d1: &mut [f32],
+    d2: &mut [f32],
+    u: &[f32],
+    t: &mut [f32],
+) {
+    let n = rows * w;
+    assert!(pre.len() >= n && h.len() >= n && d1.len() >= n && d2.len() >= n && bias.len() >= w);
+    let n_tan = u.len().checked_div(n).unwrap_or(0);
+    assert!(u.len() == n_tan * n && t.len() == n_tan * n);
+    let (pp, bp, hp, ap, cp, up, tp) =
+        (pre.as_ptr(), bias.as_ptr(), h.as_mut_ptr(), d1.as_mut_ptr(), d2.as_mut_ptr(), u.as_ptr(), t.as_mut_ptr());
+    // `U` registers (or elements) at offset `o` of the value stream, `j` of the row.
+    #[inline(always)]
+    unsafe fn some<L: Lanes32, const U: usize>(
+        o: usize,
+        j: usize,
+        n: usize,
+        n_tan: usize,
+        p: [*const f32; 3],
+        q: [*mut f32; 4],
+    ) {
+        let [pp, bp, up] = p;
+        let [hp, ap, cp, tp] = q;
+        // SAFETY: `o + U·W ≤ n` and `j + U·W ≤ w` (the caller), so every offset is inside its slice.
+        unsafe {
+            let x: [L; U] =
+                core::array::from_fn(|i| L::add(L::load(pp.add(o + i * L::W)), L::load(bp.add(j + i * L::W))));
+            let [s0, s1, s2] = softplus3::<L, U>(x);
+            for i in 0..U {
+                let oi = o + i * L::W;
+                L::store(hp.add(oi), s0[i]);
+                L::store(ap.add(oi), s1[i]);
+                L::store(cp.add(oi), s2[i]);
+                for k in 0..n_tan {
+                    L::store(tp.add(k * n + oi), L::mul(s1[i], L::load(up.add(k * n + oi))));
+                }
+            }
+        }
+    }
+    let step = U * V::W;
+    let (whole, vectors) = (w - w % step, w - w % V::W);
+    for r in 0..rows {
+        let r0 = r * w;
+        let (p, q) = ([pp, bp, up], [hp, ap, cp, tp]);
+        // SAFETY: the lengths are asserted above; the instruction set is the caller's.
+        unsafe {
+            for j in (0..whole).step_by(step) {
+                some::<V, U>(r0 + j, j, n, n_tan, p, q);
+            }
+            for j in (whole..vectors).step_by(V::W) {
+                some::<V, 1>(r0 + j, j, n, n_tan, p, q);
+            }
+            for j in vectors..w {
+                some::<Scalar<f32>, 1>(r0 + j, j, n, n_tan, p, q);
+            }
+        }
+    }
+}
+
+/// [`super::act::backward`] a register at a time, in one pass (each register of `ā` is read and
+/// written once, its tangents next to it, the bias gradient added from the register): the same
+/// operations per element in the same order as the portable three passes (a multiply and an add, never
+/// fused), so the same bits on every instruction set; the last `len mod W` elements of a row one at a
+/// time.
+///
+/// # Safety
+/// The instruction set of `V`; `u` and `g` hold `n_tan + 1` blocks of `d1.len()`, `d2` as many as
+/// `d1`, and `gbias` is empty or has a length that divides `d1.len()`.
+#[inline(always)]
+pub(crate) unsafe fn act_backward<V: Lanes>(
+    n_tan: usize,
+    u: &[V::E],
+    d1: &[V::E],
+    d2: &[V::E],
+    g: &mut [V::E],
+    gbias: &mut [V::E],
+) {
+    let n = d1.len();
+    assert!(d2.len() >= n && u.len() >= (n_tan + 1) * n && g.len() >= (n_tan + 1) * n);
+    let w = if gbias.is_empty() { n } else { gbias.len() };
+    assert!(w == 0 || n % w == 0);
+    let bias = !gbias.is_empty();
+    let (up, ap, cp, gp, bp) = (u.as_ptr(), d1.as_ptr(), d2.as_ptr(), g.as_mut_ptr(), gbias.as_mut_ptr());
+    let vectors = w - w % V::W;
+    // SAFETY: every offset below is `< n` within a block (rows of `w`), or `< w` in `gbias`.
+    unsafe {
+        for r0 in (0..n).step_by(w.max(1)) {
+            let mut j = 0;
+            while j < vectors {
+                let o = r0 + j;
+                let (s1, s2) = (V::load(ap.add(o)), V::load(cp.add(o)));
+                let mut a = V::mul(V::load(gp.add(o)), s1);
+                for k in 1..=n_tan {
+                    let tk = gp.add(k * n + o);
+                    let t = V::load(tk);
+                    a = V::add(a, V::mul(s2, V::mul(V::load(up.add(k * n + o)), t)));
+                    V::store(tk, V::mul(t, s1));
+                }
+                V::store(gp.add(o), a);
+                if bias {
+                    V::store(bp.add(j), V::add(V::load(bp.add(j)), a));
+                }
+                j += V::W;
+            }
+            for j in vectors..w {
+                let o = r0 + j;
+                let (s1, s2) = (*ap.add(o), *cp.add(o));
+                let mut a = *gp.add(o) * s1;
+                for k in 1..=n_tan {
+                    let tk = gp.add(k * n + o);
+                    a = a + s2 * (*up.add(k * n + o) * *tk);
+                    *tk = *tk * s1;
+                }
+                *gp.add(o) = a;
+                if bias {
+                    *bp.add(j) = *bp.add(j) + a;
+                }
+            }
+        }
+    }
+}
+
 /// Rows of `B` consumed per pass (keeps a `KC × 64` panel of `B` in L1 for the long products).
 const KC: usize = 128;
 
@@ -459,6 +668,26 @@ macro_rules! scalar_lanes {
 }
 scalar_lanes!(f32);
 scalar_lanes!(f64);
+
+#[cfg(target_arch = "x86_64")]
+impl Lanes32 for Scalar<f32> {
+    #[inline(always)]
+    unsafe fn abs(a: Self) -> Self {
+        Scalar(a.0.abs())
+    }
+    #[inline(always)]
+    unsafe fn select_nonneg(x: Self, a: Self, b: Self) -> Self {
+        if x.0 >= 0.0 {
+            a
+        } else {
+            b
+        }
+    }
+    #[inline(always)]
+    unsafe fn mul_pow2(p: Self, n: Self) -> Self {
+        Scalar(p.0 * f32::from_bits(((n.0 as i32 + 127) as u32) << 23))
+    }
+}
 
 /// Independent multiply-add chains per [`peak`] loop: enough to cover the latency of every
 /// supported instruction set's FMA pipes (Zen 3: 2 pipes × 4 cycles; Skylake-SP: 2 × 4).

@@ -11,8 +11,11 @@
 //!
 //! and every variant is checked against a naive reference in the tests. The matrix products are
 //! register-blocked (`6 × 64` `f32` tiles on AVX-512) with `B` panels of `KC` rows (the private `lanes` module) kept in
-//! L1; the activation passes are branch-free scalar code compiled inside the same `#[target_feature]`
-//! wrappers, so the compiler vectorises them for the selected instruction set.
+//! L1. The activation passes: on x86 the `f32` softplus forward is written over the lanes with fused
+//! multiply-adds (`lanes::softplus3`, four registers at a time; elsewhere, and for `tanh` and `f64`,
+//! branch-free scalar code that the compiler vectorises inside the same `#[target_feature]` wrappers);
+//! the backward pass is one explicit-lane pass on every SIMD instruction set (`lanes::act_backward`,
+//! the portable formula's operations in their order).
 //!
 //! Results of different instruction sets differ in the last bits (fused vs separate multiply-add,
 //! summation order); a given instruction set is deterministic.
@@ -418,6 +421,18 @@ pub fn act_backward<R: Real>(isa: Isa, n_tan: usize, u: &[R], d1: &[R], d2: &[R]
             Isa::Avx512 if detected() >= 2 => x86::act_backward_avx512(n_tan, u, d1, d2, g, gbias),
             #[cfg(target_arch = "x86_64")]
             Isa::Avx2 if detected() >= 1 => x86::act_backward_avx2(n_tan, u, d1, d2, g, gbias),
+            #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+            Isa::Simd128 => {
+                if is_f32::<R>() {
+                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len());
+                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len());
+                    lanes::act_backward::<wasm::F32x4>(n_tan, c(u), c(d1), c(d2), m(g), m(gbias))
+                } else {
+                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f64>(), s.len());
+                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f64>(), s.len());
+                    lanes::act_backward::<wasm::F64x2>(n_tan, c(u), c(d1), c(d2), m(g), m(gbias))
+                }
+            }
             _ => act::backward(n_tan, u, d1, d2, g, gbias),
         }
     }

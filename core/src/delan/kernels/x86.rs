@@ -210,6 +210,45 @@ x86_lanes!(
     hsum = |v| _mm512_reduce_add_pd(v)
 );
 
+impl lanes::Lanes32 for Avx2F32 {
+    #[inline(always)]
+    unsafe fn abs(a: Self) -> Self {
+        // SAFETY: the caller guarantees the feature.
+        Self(unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), a.0) })
+    }
+    #[inline(always)]
+    unsafe fn select_nonneg(x: Self, a: Self, b: Self) -> Self {
+        // SAFETY: the caller guarantees the feature.
+        unsafe { Self(_mm256_blendv_ps(b.0, a.0, _mm256_cmp_ps::<_CMP_GE_OQ>(x.0, _mm256_setzero_ps()))) }
+    }
+    #[inline(always)]
+    unsafe fn mul_pow2(p: Self, n: Self) -> Self {
+        // SAFETY: the caller guarantees the feature; `n` is integral, so the conversion is exact.
+        unsafe {
+            let e = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvtps_epi32(n.0), _mm256_set1_epi32(127)));
+            Self(_mm256_mul_ps(p.0, _mm256_castsi256_ps(e)))
+        }
+    }
+}
+
+impl lanes::Lanes32 for Avx512F32 {
+    #[inline(always)]
+    unsafe fn abs(a: Self) -> Self {
+        // SAFETY: the caller guarantees the feature.
+        Self(unsafe { _mm512_abs_ps(a.0) })
+    }
+    #[inline(always)]
+    unsafe fn select_nonneg(x: Self, a: Self, b: Self) -> Self {
+        // SAFETY: the caller guarantees the feature.
+        unsafe { Self(_mm512_mask_blend_ps(_mm512_cmp_ps_mask::<_CMP_GE_OQ>(x.0, _mm512_setzero_ps()), b.0, a.0)) }
+    }
+    #[inline(always)]
+    unsafe fn mul_pow2(p: Self, n: Self) -> Self {
+        // SAFETY: the caller guarantees the feature (`vscalefps`: `p · 2^⌊n⌋`, rounded once).
+        Self(unsafe { _mm512_scalef_ps(p.0, n.0) })
+    }
+}
+
 macro_rules! wrappers {
     ($feat:literal, $gemm:ident, $gemm_nt:ident, $act_f:ident, $act_b:ident, $run:ident,
      $l32:ty, $mr32:expr, $nr32:expr, $l64:ty, $mr64:expr, $nr64:expr) => {
@@ -268,7 +307,8 @@ macro_rules! wrappers {
             }
         }
 
-        /// [`super::act::forward`] compiled for this instruction set (auto-vectorised).
+        /// [`super::act::forward`] compiled for this instruction set (auto-vectorised); the `f32`
+        /// softplus pass with explicit lanes ([`lanes::softplus_forward`]).
         ///
         /// # Safety
         /// The CPU must support the feature.
@@ -286,7 +326,16 @@ macro_rules! wrappers {
             u: &[R],
             t: &mut [R],
         ) {
-            super::act::forward(act, rows, w, pre, bias, h, d1, d2, u, t)
+            if super::is_f32::<R>() && act == Activation::Softplus {
+                // SAFETY: the element type is matched before the casts; the feature is the caller's.
+                unsafe {
+                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len());
+                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len());
+                    lanes::softplus_forward::<$l32, 4>(rows, w, c(pre), c(bias), m(h), m(d1), m(d2), c(u), m(t))
+                }
+            } else {
+                super::act::forward(act, rows, w, pre, bias, h, d1, d2, u, t)
+            }
         }
 
         /// [`super::Kernel::run`] compiled for this instruction set (auto-vectorised).
@@ -298,13 +347,25 @@ macro_rules! wrappers {
             k.run()
         }
 
-        /// [`super::act::backward`] compiled for this instruction set (auto-vectorised).
+        /// [`super::act::backward`] in one pass a register at a time ([`lanes::act_backward`]).
         ///
         /// # Safety
         /// The CPU must support the feature.
         #[target_feature(enable = $feat)]
         pub(crate) unsafe fn $act_b<R: Real>(n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R], gbias: &mut [R]) {
-            super::act::backward(n_tan, u, d1, d2, g, gbias)
+            // SAFETY: the element type is matched before the casts; the feature is the caller's;
+            // the shapes are those `act::backward` takes (checked by the callee).
+            unsafe {
+                if super::is_f32::<R>() {
+                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len());
+                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len());
+                    lanes::act_backward::<$l32>(n_tan, c(u), c(d1), c(d2), m(g), m(gbias))
+                } else {
+                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f64>(), s.len());
+                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f64>(), s.len());
+                    lanes::act_backward::<$l64>(n_tan, c(u), c(d1), c(d2), m(g), m(gbias))
+                }
+            }
         }
     };
 }
