@@ -68,18 +68,27 @@ const MAGIC_32: f32 = 12_582_912.0;
 const LN2_HI_32: f32 = 0.693_145_75;
 #[cfg(target_arch = "x86_64")]
 const LN2_LO_32: f32 = 1.428_606_8e-6;
+/// `e^f ≈ Σ EXP_POLY[i] fⁱ` on `|f| ≤ ln 2 / 2`: a near-minimax fit of the relative error (least squares
+/// at 4000 Chebyshev nodes, reweighted towards equal ripple), coefficients rounded to `f32`; largest
+/// relative error 1.7e-8 with those coefficients (Taylor to degree 7: 7e-9 with one term more).
+#[cfg(target_arch = "x86_64")]
+const EXP_POLY: [f32; 7] = [1.0, 1.0, 0.499_999_91, 0.166_664_2, 0.041_668_225, 0.008_374_816, 0.001_383_684_2];
+/// `atanh(√z) / √z ≈ Σ ATANH_POLY[i] zⁱ` on `z ∈ [0, 1/9]`, fitted as [`EXP_POLY`]; largest relative
+/// error 7.8e-9 (the series to `z⁶`: 1.5e-8 with two terms more).
+#[cfg(target_arch = "x86_64")]
+const ATANH_POLY: [f32; 5] = [1.0, 0.333_331_58, 0.200_124_55, 0.139_803_02, 0.140_891_63];
 
 /// `(σ(x), σ'(x), σ''(x))` for softplus, one register of `f32` lanes, written for instruction sets with
 /// a fused multiply-add (the polynomials are Horner chains of [`Lanes::mul_add`]):
 ///
-/// * `e = e^−|x|` by `2ⁿ e^f`, `n = round(−|x| log₂e)`, `|f| ≤ ln 2 / 2`, `e^f` by its Taylor series to
-///   degree 7 (truncation below 5e-9, relative), `−|x|` clamped at `−87` (`2ⁿ` stays normal);
+/// * `e = e^−|x|` by `2ⁿ e^f`, `n = round(−|x| log₂e)`, `|f| ≤ ln 2 / 2`, `e^f` by a polynomial of
+///   degree 6 ([`EXP_POLY`]), `−|x|` clamped at `−87` (`2ⁿ` stays normal);
 /// * `σ' = sigmoid(|x|) = 1 / (1 + e)` for `x ≥ 0` (else `e / (1 + e)`) and `ln(1 + e) = 2 atanh(s)`,
-///   `s = e / (2 + e) ∈ [0, 1/3]`, from one division `1 / ((1 + e)(2 + e))`; `atanh(s) / s` by its
-///   series to `s¹²` (truncation below 1.1e-8, relative: accurate for small `e` too);
+///   `s = e / (2 + e) ∈ [0, 1/3]`, from one division `1 / ((1 + e)(2 + e))`; `atanh(s) / s` by a
+///   polynomial of degree 4 in `s²` ([`ATANH_POLY`]; relative accuracy, so small `e` too);
 /// * `σ = max(x, 0) + ln(1 + e)`, `σ'' = e / (1 + e)²`.
 ///
-/// About 40 operations a register against the ≈ 65 of the portable [`softplus3`](super::act::softplus3)
+/// About 35 operations a register against the ≈ 65 of the portable [`softplus3`](super::act::softplus3)
 /// (which avoids fused multiply-adds and so needs twice the polynomial operations). NaN inputs behave as
 /// there (`max` returns its second argument).
 #[cfg(target_arch = "x86_64")]
@@ -94,12 +103,13 @@ pub(crate) unsafe fn softplus3<V: Lanes32, const U: usize>(x: [V; U]) -> [[V; U]
         let zero = V::zero();
         let one = c(1.0);
         let y = each(&|i| V::max(V::sub(zero, V::abs(x[i])), c(-87.0)));
-        let k = each(&|i| V::add(V::mul(y[i], c(core::f32::consts::LOG2_E)), c(MAGIC_32)));
+        // `y log₂e + 1.5·2²³` rounded once: its last mantissa bits are `round(y log₂e)`.
+        let k = each(&|i| V::mul_add(y[i], c(core::f32::consts::LOG2_E), c(MAGIC_32)));
         let n = each(&|i| V::sub(k[i], c(MAGIC_32)));
         let f = each(&|i| V::mul_add(n[i], c(-LN2_HI_32), y[i]));
         let f = each(&|i| V::mul_add(n[i], c(-LN2_LO_32), f[i]));
-        let mut p = [c(1.0 / 5040.0); U];
-        for coef in [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+        let mut p = [c(EXP_POLY[6]); U];
+        for &coef in EXP_POLY[..6].iter().rev() {
             p = each(&|i| V::mul_add(p[i], f[i], c(coef)));
         }
         let e = each(&|i| V::mul_pow2(p[i], n[i]));
@@ -109,11 +119,13 @@ pub(crate) unsafe fn softplus3<V: Lanes32, const U: usize>(x: [V; U]) -> [[V; U]
         let r = each(&|i| V::mul(b[i], inv[i]));
         let s = each(&|i| V::mul(V::mul(e[i], a[i]), inv[i]));
         let z = each(&|i| V::mul(s[i], s[i]));
-        let mut q = [c(1.0 / 13.0); U];
-        for coef in [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0] {
+        // `2 atanh(s) / s`: the coefficients doubled (exactly), `ln(1 + e) = s · q`.
+        let mut q = [c(2.0 * ATANH_POLY[4]); U];
+        for &coef in ATANH_POLY[..4].iter().rev() {
+            let coef = 2.0 * coef;
             q = each(&|i| V::mul_add(q[i], z[i], c(coef)));
         }
-        let s0 = each(&|i| V::add(V::max(x[i], zero), V::mul(V::add(s[i], s[i]), q[i])));
+        let s0 = each(&|i| V::add(V::max(x[i], zero), V::mul(s[i], q[i])));
         let er = each(&|i| V::mul(e[i], r[i]));
         let s1 = each(&|i| V::select_nonneg(x[i], r[i], er[i]));
         let s2 = each(&|i| V::mul(er[i], r[i]));
