@@ -72,7 +72,7 @@ const LN2_LO_32: f32 = 1.428_606_8e-6;
 /// at 4000 Chebyshev nodes, reweighted towards equal ripple), coefficients rounded to `f32`; largest
 /// relative error 1.7e-8 with those coefficients (Taylor to degree 7: 7e-9 with one term more).
 #[cfg(target_arch = "x86_64")]
-const EXP_POLY: [f32; 7] = [1.0, 1.0, 0.499_999_91, 0.166_664_2, 0.041_668_225, 0.008_374_816, 0.001_383_684_2];
+const EXP_POLY: [f32; 7] = [1.0, 1.0, 0.499_999_9, 0.166_664_2, 0.041_668_225, 0.008_374_816, 0.001_383_684_2];
 /// `atanh(√z) / √z ≈ Σ ATANH_POLY[i] zⁱ` on `z ∈ [0, 1/9]`, fitted as [`EXP_POLY`]; largest relative
 /// error 7.8e-9 (the series to `z⁶`: 1.5e-8 with two terms more).
 #[cfg(target_arch = "x86_64")]
