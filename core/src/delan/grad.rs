@@ -206,7 +206,6 @@ fn chunk_gradient<R: Real, const N: usize>(
         z: &ws.z,
         zbar: &mut ws.zbar,
         rows,
-        m,
         want_grad: inp.want_grad,
         k_inv: core::array::from_fn(|j| two * c_inv[j] * inv_ns),
         k_fwd: core::array::from_fn(|j| two * c_fwd[j] * inv_ns),
@@ -229,7 +228,7 @@ fn chunk_gradient<R: Real, const N: usize>(
     };
     if inp.want_grad {
         // V = s_V (v(q) − v(q*)) + E*: every V̄ also flows, negated, into v(q*) (this chunk's row).
-        ws.zbar[star * m + mv] = -net.consts.s_v * vbar_star;
+        ws.zbar[mv * (N + 1) * rows + star] = -net.consts.s_v * vbar_star;
         net.backward_batch(inp.isa, ws, grad);
     }
 }
@@ -245,12 +244,11 @@ struct Mechanics<'a, R: Real, const N: usize> {
     frozen_targets: Option<&'a [[R; 2]]>,
     targets: &'a mut [[R; 2]],
     sums: &'a mut Sums<R, N>,
-    /// The heads' outputs, `z[(s · rows + row) · m + j]`.
+    /// The heads' outputs, head by head: `z[(j · (N + 1) + s) · rows + row]`.
     z: &'a [R],
     /// Their adjoints, same layout.
     zbar: &'a mut [R],
     rows: usize,
-    m: usize,
     want_grad: bool,
     /// Adjoint factors `2 c / count` and loss factors `1 / scale²` per term.
     k_inv: [R; N],
@@ -285,7 +283,7 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
     #[inline(always)]
     fn pack<const W: usize>(&mut self, r0: usize, valid: usize) {
         type P<R, const W: usize> = Pack<R, W>;
-        let (rows, m, data) = (self.rows, self.m, self.data);
+        let (rows, data) = (self.rows, self.data);
         let row: [usize; W] = core::array::from_fn(|l| r0 + if l < valid { l } else { 0 });
         let sample: [usize; W] = core::array::from_fn(|l| self.pairs[row[l] / 2] as usize + row[l] % 2);
         let gather = |v: &[[R; N]]| -> [P<R, W>; N] {
@@ -293,7 +291,12 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
         };
         let (dq, ddq, tau) = (gather(&data.dq), gather(&data.ddq), gather(&data.tau));
         let z = self.z;
-        let zf = |s: usize, j: usize| -> P<R, W> { Pack(core::array::from_fn(|l| z[(s * rows + row[l]) * m + j])) };
+        // Head `j`, stream `s` of the pack's rows: `W` consecutive values for a whole pack.
+        let at = |s: usize, j: usize| (j * (N + 1) + s) * rows;
+        let zf = |s: usize, j: usize| -> P<R, W> {
+            let z = &z[at(s, j)..];
+            Pack(core::array::from_fn(|l| if valid == W { z[r0 + l] } else { z[row[l]] }))
+        };
         let st = assemble(self.consts, zf);
         let (tf, stribeck) = self.fric.force(&dq);
         let f = sample_forward(&st, &tf, &dq, &ddq, &tau);
@@ -339,8 +342,13 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
         }
         let zbar = &mut *self.zbar;
         assemble_backward(self.consts, &st, zf, &bar.h, &bar.hk, &bar.g, bar.v, |s, j, v: P<R, W>| {
-            for l in 0..valid {
-                zbar[(s * rows + row[l]) * m + j] = v.lane(l);
+            let zbar = &mut zbar[at(s, j)..];
+            if valid == W {
+                zbar[r0..r0 + W].copy_from_slice(&v.0);
+            } else {
+                for l in 0..valid {
+                    zbar[row[l]] = v.lane(l);
+                }
             }
         });
         let terms = self.fric.grad_terms(&dq, &stribeck, &bar.tf);

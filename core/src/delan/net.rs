@@ -580,7 +580,7 @@ impl<R: Real, const N: usize> Delan<R, N> {
         let last = lay.last_width();
         let m = lay.heads;
         let hw = &self.params[lay.head_weight..lay.head_weight + m * last];
-        kernels::gemm_nt(isa, s, m, last, x, last, hw, last, z, m, false);
+        kernels::gemm_nt(isa, s, m, last, x, last, hw, last, z, m, 1, false);
         for j in 0..m {
             z[j] += self.params[lay.head_bias + j];
         }
@@ -608,7 +608,9 @@ impl<R: Real, const N: usize> Delan<R, N> {
     }
 
     /// Batched forward pass: `ws.x0` holds the inputs of `ws.rows` configurations in `N + 1` stream
-    /// blocks; fills every layer's buffers and the head outputs `ws.z` (bias on the value rows).
+    /// blocks; fills every layer's buffers and the head outputs `ws.z` (bias on the value rows), head
+    /// by head: output `j` of row `r` (of all streams) at `z[j · (N + 1) · rows + r]`, so that the
+    /// per-sample mechanics read a pack of consecutive rows with one load.
     pub(crate) fn forward_batch(&self, isa: Isa, ws: &mut Workspace<R>) {
         let lay = &self.layout;
         let rows = ws.rows;
@@ -631,11 +633,11 @@ impl<R: Real, const N: usize> Delan<R, N> {
         let m = lay.heads;
         let hw = &self.params[lay.head_weight..lay.head_weight + m * last];
         let h = &ws.out[lay.depth() - 1][..all * last];
-        kernels::gemm_nt(isa, all, m, last, h, last, hw, last, &mut ws.z[..all * m], m, false);
+        kernels::gemm_nt(isa, all, m, last, h, last, hw, last, &mut ws.z[..all * m], 1, all, false);
         let hb = &self.params[lay.head_bias..lay.head_bias + m];
-        for r in 0..rows {
-            for j in 0..m {
-                ws.z[r * m + j] += hb[j];
+        for (j, zj) in ws.z.chunks_exact_mut(all).take(m).enumerate() {
+            for v in &mut zj[..rows] {
+                *v += hb[j];
             }
         }
     }
@@ -655,15 +657,15 @@ impl<R: Real, const N: usize> Delan<R, N> {
         let zbar = &zbar[..all * m];
         {
             let gw = &mut grad[lay.head_weight..lay.head_weight + m * last];
-            kernels::gemm(isa, m, last, all, zbar, 1, m, h, last, gw, last, true);
+            kernels::gemm(isa, m, last, all, zbar, all, 1, h, last, gw, last, true);
         }
-        for r in 0..rows {
-            for j in 0..m {
-                grad[lay.head_bias + j] += zbar[r * m + j];
+        for (j, zj) in zbar.chunks_exact(all).enumerate() {
+            for v in &zj[..rows] {
+                grad[lay.head_bias + j] += *v;
             }
         }
         let hw = &self.params[lay.head_weight..lay.head_weight + m * last];
-        kernels::gemm(isa, all, last, m, zbar, m, 1, hw, last, ga, last, false);
+        kernels::gemm(isa, all, last, m, zbar, 1, all, hw, last, ga, last, false);
         for l in (0..depth).rev() {
             let (wi, wo) = (lay.widths[l], lay.widths[l + 1]);
             let g = &mut ga[..all * wo];

@@ -108,9 +108,20 @@ fn check_gemm_nt<R: Real>(isa: Isa, tol: f64) {
         for accumulate in [false, true] {
             let c0 = random::<R>((m - 1) * rsc + n, &mut rng);
             let mut c = c0.clone();
-            kernels::gemm_nt(isa, m, n, k, &a, lda, &b, ldb, &mut c, rsc, accumulate);
+            kernels::gemm_nt(isa, m, n, k, &a, lda, &b, ldb, &mut c, rsc, 1, accumulate);
+            // Column by column (`C(i, j) = c[i + j·(m + 1)]`): the same bits.
+            let ldt = m + 1;
+            let mut ct = vec![R::ZERO; (n - 1) * ldt + m];
             for i in 0..m {
                 for j in 0..n {
+                    ct[i + j * ldt] = c0[i * rsc + j];
+                }
+            }
+            kernels::gemm_nt(isa, m, n, k, &a, lda, &b, ldb, &mut ct, 1, ldt, accumulate);
+            for i in 0..m {
+                for j in 0..n {
+                    let what = format!("{} {} gemm_nt {m}×{n}×{k} [{i},{j}] column by column", isa.name(), R::NAME);
+                    assert_eq!(ct[i + j * ldt].to_f64().to_bits(), c[i * rsc + j].to_f64().to_bits(), "{what}");
                     let s: f64 = (0..k).map(|p| a[i * lda + p].to_f64() * b[j * ldb + p].to_f64()).sum();
                     let want = if accumulate { c0[i * rsc + j].to_f64() + s } else { s };
                     let what = format!("{} {} gemm_nt {m}×{n}×{k} [{i},{j}]", isa.name(), R::NAME);
@@ -121,8 +132,9 @@ fn check_gemm_nt<R: Real>(isa: Isa, tol: f64) {
     }
 }
 
-/// The heads' shape (`n = 4` outputs, rows of `C` contiguous), which an instruction set may compute
-/// four rows at a time: every row the bits of that row alone, and close to the exact sum.
+/// The heads' shape (`n = 4` outputs, rows of `C` contiguous, or head by head as the batched pass
+/// stores them), which an instruction set may compute four rows at a time: every row the bits of that
+/// row alone, and close to the exact sum.
 fn check_gemm_nt_heads<R: Real>(isa: Isa, tol: f64) {
     let mut rng = Rng::seed_from_u64(8);
     for &(m, k) in &[(4, 64), (9, 64), (195, 64), (7, 32), (6, 20)] {
@@ -132,10 +144,22 @@ fn check_gemm_nt_heads<R: Real>(isa: Isa, tol: f64) {
         for accumulate in [false, true] {
             let c0 = random::<R>(m * rsc, &mut rng);
             let mut c = c0.clone();
-            kernels::gemm_nt(isa, m, n, k, &a, lda, &b, ldb, &mut c, rsc, accumulate);
+            kernels::gemm_nt(isa, m, n, k, &a, lda, &b, ldb, &mut c, rsc, 1, accumulate);
+            let mut heads: Vec<R> = (0..n * m).map(|q| c0[(q % m) * rsc + q / m]).collect();
+            kernels::gemm_nt(isa, m, n, k, &a, lda, &b, ldb, &mut heads, 1, m, accumulate);
             for i in 0..m {
+                for j in 0..n {
+                    let (x, y) = (heads[i + j * m].to_f64(), c[i * rsc + j].to_f64());
+                    assert_eq!(
+                        x.to_bits(),
+                        y.to_bits(),
+                        "{} {} gemm_nt {m}×4×{k} [{i},{j}] head by head",
+                        isa.name(),
+                        R::NAME
+                    );
+                }
                 let mut row = c0[i * rsc..(i + 1) * rsc].to_vec();
-                kernels::gemm_nt(isa, 1, n, k, &a[i * lda..(i + 1) * lda], lda, &b, ldb, &mut row, rsc, accumulate);
+                kernels::gemm_nt(isa, 1, n, k, &a[i * lda..(i + 1) * lda], lda, &b, ldb, &mut row, rsc, 1, accumulate);
                 for j in 0..n {
                     let what =
                         format!("{} {} gemm_nt {m}×4×{k} [{i},{j}], accumulate {accumulate}", isa.name(), R::NAME);

@@ -517,7 +517,8 @@ pub(crate) unsafe fn gemm<V: Lanes, const MR: usize, const NR: usize>(
 }
 
 /// `C (=|+=) A · Bᵀ` with `C` `m × n`: `A(i, p) = a[i·lda + p]`, `B(j, p) = b[j·ldb + p]` (both
-/// contiguous along the summed index), `C(i, j) = c[i·rsc + j]`. Suited to a narrow `n` (the heads).
+/// contiguous along the summed index), `C(i, j) = c[i·rsc + j·csc]`. Suited to a narrow `n` (the
+/// heads).
 ///
 /// # Safety
 /// Every element address implied by the shapes and strides must be valid (`c` for writes).
@@ -532,16 +533,17 @@ pub(crate) unsafe fn gemm_nt<V: Lanes>(
     ldb: usize,
     c: *mut V::E,
     rsc: usize,
+    csc: usize,
     accumulate: bool,
 ) {
     // SAFETY: the caller guarantees the addresses; every offset below stays inside the shapes.
     unsafe {
         let kv = k - k % V::W;
         let mut i0 = 0;
-        // The heads (four outputs, `C` rows contiguous): four rows at once share the loads of `B`,
-        // and their sixteen sums are reduced together; each output sums the same products in the
-        // same order as the row-by-row loop below, so the bits are the same.
-        if V::NT_4X4 && n == 4 && rsc == 4 && kv == k {
+        // The heads (four outputs): four rows at once share the loads of `B`, and their sixteen
+        // sums are reduced together; each output sums the same products in the same order as the
+        // row-by-row loop below, so the bits are the same.
+        if V::NT_4X4 && n == 4 && kv == k {
             let bj = [b, b.add(ldb), b.add(2 * ldb), b.add(3 * ldb)];
             while i0 + 4 <= m {
                 let mut s = [V::zero(); 16];
@@ -560,7 +562,8 @@ pub(crate) unsafe fn gemm_nt<V: Lanes>(
                 let sums = V::hsum_4x4(&s);
                 let cp = c.add(i0 * rsc);
                 for (q, v) in sums.into_iter().enumerate() {
-                    *cp.add(q) = if accumulate { *cp.add(q) + v } else { v };
+                    let cq = cp.add((q / 4) * rsc + (q % 4) * csc);
+                    *cq = if accumulate { *cq + v } else { v };
                 }
                 i0 += 4;
             }
@@ -590,7 +593,7 @@ pub(crate) unsafe fn gemm_nt<V: Lanes>(
                     r[3] = r[3] + x * *b3.add(p);
                 }
                 for (t, v) in r.into_iter().enumerate() {
-                    let cp = c.add(i * rsc + j + t);
+                    let cp = c.add(i * rsc + (j + t) * csc);
                     *cp = if accumulate { *cp + v } else { v };
                 }
                 j += 4;
@@ -607,7 +610,7 @@ pub(crate) unsafe fn gemm_nt<V: Lanes>(
                 for p in kv..k {
                     v = v + *ar.add(p) * *br.add(p);
                 }
-                let cp = c.add(i * rsc + j);
+                let cp = c.add(i * rsc + j * csc);
                 *cp = if accumulate { *cp + v } else { v };
                 j += 1;
             }

@@ -277,7 +277,7 @@ pub fn gemm<R: Real>(
 }
 
 /// `C (=|+=) A · Bᵀ`, `C` `m × n`: `A(i, p) = a[i·lda + p]`, `B(j, p) = b[j·ldb + p]`,
-/// `C(i, j) = c[i·rsc + j]`.
+/// `C(i, j) = c[i·rsc + j·csc]`.
 ///
 /// # Panics
 /// If a slice is too short for the shapes and strides (a programming error).
@@ -292,6 +292,7 @@ pub fn gemm_nt<R: Real>(
     ldb: usize,
     c: &mut [R],
     rsc: usize,
+    csc: usize,
     accumulate: bool,
 ) {
     if m == 0 || n == 0 {
@@ -299,7 +300,8 @@ pub fn gemm_nt<R: Real>(
     }
     let extent =
         |rows: usize, stride: usize, cols: usize| (rows - 1).checked_mul(stride).and_then(|x| x.checked_add(cols));
-    assert!(extent(m, rsc, n).is_some_and(|e| e <= c.len()), "gemm_nt: C too short");
+    let c_end = (m - 1).checked_mul(rsc).and_then(|x| (n - 1).checked_mul(csc).and_then(|y| x.checked_add(y)));
+    assert!(c_end.is_some_and(|e| e < c.len()), "gemm_nt: C too short");
     assert!(
         extent(m, lda, k).is_some_and(|e| e <= a.len()) && extent(n, ldb, k).is_some_and(|e| e <= b.len()),
         "gemm_nt: A or B too short"
@@ -309,15 +311,15 @@ pub fn gemm_nt<R: Real>(
     unsafe {
         match isa {
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx512 if detected() >= 2 => x86::gemm_nt_avx512(m, n, k, a, lda, b, ldb, c, rsc, accumulate),
+            Isa::Avx512 if detected() >= 2 => x86::gemm_nt_avx512(m, n, k, a, lda, b, ldb, c, rsc, csc, accumulate),
             #[cfg(target_arch = "x86_64")]
-            Isa::Avx2 if detected() >= 1 => x86::gemm_nt_avx2(m, n, k, a, lda, b, ldb, c, rsc, accumulate),
+            Isa::Avx2 if detected() >= 1 => x86::gemm_nt_avx2(m, n, k, a, lda, b, ldb, c, rsc, csc, accumulate),
             #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
             Isa::Simd128 => {
                 if is_f32::<R>() {
-                    lanes::gemm_nt::<wasm::F32x4>(m, n, k, a.cast(), lda, b.cast(), ldb, c.cast(), rsc, accumulate)
+                    lanes::gemm_nt::<wasm::F32x4>(m, n, k, a.cast(), lda, b.cast(), ldb, c.cast(), rsc, csc, accumulate)
                 } else {
-                    lanes::gemm_nt::<wasm::F64x2>(m, n, k, a.cast(), lda, b.cast(), ldb, c.cast(), rsc, accumulate)
+                    lanes::gemm_nt::<wasm::F64x2>(m, n, k, a.cast(), lda, b.cast(), ldb, c.cast(), rsc, csc, accumulate)
                 }
             }
             _ => {
@@ -332,6 +334,7 @@ pub fn gemm_nt<R: Real>(
                         ldb,
                         c.cast(),
                         rsc,
+                        csc,
                         accumulate,
                     )
                 } else {
@@ -345,6 +348,7 @@ pub fn gemm_nt<R: Real>(
                         ldb,
                         c.cast(),
                         rsc,
+                        csc,
                         accumulate,
                     )
                 }

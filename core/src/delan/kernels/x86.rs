@@ -295,14 +295,15 @@ macro_rules! wrappers {
             ldb: usize,
             c: *mut R,
             rsc: usize,
+            csc: usize,
             acc: bool,
         ) {
             // SAFETY: forwarded; the element type is matched by name before the casts.
             unsafe {
                 if super::is_f32::<R>() {
-                    lanes::gemm_nt::<$l32>(m, n, k, a.cast(), lda, b.cast(), ldb, c.cast(), rsc, acc)
+                    lanes::gemm_nt::<$l32>(m, n, k, a.cast(), lda, b.cast(), ldb, c.cast(), rsc, csc, acc)
                 } else {
-                    lanes::gemm_nt::<$l64>(m, n, k, a.cast(), lda, b.cast(), ldb, c.cast(), rsc, acc)
+                    lanes::gemm_nt::<$l64>(m, n, k, a.cast(), lda, b.cast(), ldb, c.cast(), rsc, csc, acc)
                 }
             }
         }
