@@ -216,6 +216,7 @@ pub(crate) unsafe fn softplus_forward<V: Lanes32, const U: usize>(
 /// # Safety
 /// The instruction set of `V`; `u` and `g` hold `n_tan + 1` blocks of `d1.len()`, `d2` as many as
 /// `d1`, and `gbias` is empty or has a length that divides `d1.len()`.
+#[cfg_attr(not(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))), allow(dead_code))]
 #[inline(always)]
 pub(crate) unsafe fn act_backward<V: Lanes>(
     n_tan: usize,

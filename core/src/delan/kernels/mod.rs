@@ -147,6 +147,28 @@ pub(crate) fn current() -> Isa {
     b
 }
 
+/// `s` as a slice of `T`: the same elements, for a caller that has matched `R` to `T` ([`is_f32`]).
+///
+/// # Safety
+/// `R` and `T` must be the same type.
+#[cfg_attr(not(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))), allow(dead_code))]
+#[inline(always)]
+pub(crate) unsafe fn same<R, T>(s: &[R]) -> &[T] {
+    // SAFETY: the caller guarantees `R = T`.
+    unsafe { core::slice::from_raw_parts(s.as_ptr().cast(), s.len()) }
+}
+
+/// [`same`] for a mutable slice.
+///
+/// # Safety
+/// `R` and `T` must be the same type.
+#[cfg_attr(not(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))), allow(dead_code))]
+#[inline(always)]
+pub(crate) unsafe fn same_mut<R, T>(s: &mut [R]) -> &mut [T] {
+    // SAFETY: the caller guarantees `R = T`.
+    unsafe { core::slice::from_raw_parts_mut(s.as_mut_ptr().cast(), s.len()) }
+}
+
 #[inline(always)]
 pub(crate) fn is_f32<R: Real>() -> bool {
     core::any::TypeId::of::<R>() == core::any::TypeId::of::<f32>()
@@ -428,13 +450,9 @@ pub fn act_backward<R: Real>(isa: Isa, n_tan: usize, u: &[R], d1: &[R], d2: &[R]
             #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
             Isa::Simd128 => {
                 if is_f32::<R>() {
-                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len());
-                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len());
-                    lanes::act_backward::<wasm::F32x4>(n_tan, c(u), c(d1), c(d2), m(g), m(gbias))
+                    lanes::act_backward::<wasm::F32x4>(n_tan, same(u), same(d1), same(d2), same_mut(g), same_mut(gbias))
                 } else {
-                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f64>(), s.len());
-                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f64>(), s.len());
-                    lanes::act_backward::<wasm::F64x2>(n_tan, c(u), c(d1), c(d2), m(g), m(gbias))
+                    lanes::act_backward::<wasm::F64x2>(n_tan, same(u), same(d1), same(d2), same_mut(g), same_mut(gbias))
                 }
             }
             _ => act::backward(n_tan, u, d1, d2, g, gbias),

@@ -330,8 +330,7 @@ macro_rules! wrappers {
             if super::is_f32::<R>() && act == Activation::Softplus {
                 // SAFETY: the element type is matched before the casts; the feature is the caller's.
                 unsafe {
-                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len());
-                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len());
+                    use super::{same as c, same_mut as m};
                     lanes::softplus_forward::<$l32, 4>(rows, w, c(pre), c(bias), m(h), m(d1), m(d2), c(u), m(t))
                 }
             } else {
@@ -357,13 +356,10 @@ macro_rules! wrappers {
             // SAFETY: the element type is matched before the casts; the feature is the caller's;
             // the shapes are those `act::backward` takes (checked by the callee).
             unsafe {
+                use super::{same as c, same_mut as m};
                 if super::is_f32::<R>() {
-                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f32>(), s.len());
-                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f32>(), s.len());
                     lanes::act_backward::<$l32>(n_tan, c(u), c(d1), c(d2), m(g), m(gbias))
                 } else {
-                    let c = |s: &[R]| core::slice::from_raw_parts(s.as_ptr().cast::<f64>(), s.len());
-                    let m = |s: &mut [R]| core::slice::from_raw_parts_mut(s.as_mut_ptr().cast::<f64>(), s.len());
                     lanes::act_backward::<$l64>(n_tan, c(u), c(d1), c(d2), m(g), m(gbias))
                 }
             }
