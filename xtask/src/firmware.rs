@@ -22,6 +22,28 @@ pub fn lint_and_build(tb: &Toolbox, out: &Out) -> Result<PathBuf, String> {
     let mut fmt = tb.command("cargo");
     fmt.args(["fmt", "--check"]).current_dir(&dir);
     out.run(fmt)?;
+    // The firmware's build compiles lab-core as a dependency, whose warnings cargo shows but does not
+    // deny: lint lab-core itself for the RP2040's target (code used only by the SIMD kernels, dead
+    // there, went unseen once). A target directory of its own: no wait on the workspace's build lock.
+    out.line("    clippy -D warnings on lab-core for thumbv6m-none-eabi (no std, the firmware's features):");
+    let mut core = tb.command("cargo");
+    core.args([
+        "clippy",
+        "-p",
+        "lab-core",
+        "--target",
+        "thumbv6m-none-eabi",
+        "--no-default-features",
+        "--features",
+        "libm",
+        "--locked",
+        "--",
+        "-D",
+        "warnings",
+    ])
+    .current_dir(tools::workspace_root())
+    .env("CARGO_TARGET_DIR", dir.join("target/lab-core-lint"));
+    out.run(core)?;
     out.line("    clippy -D warnings through RUSTC_WORKSPACE_WRAPPER=clippy-driver in the release build:");
     build_with(tb, out, tools::with_clippy)
 }
