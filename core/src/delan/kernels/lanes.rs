@@ -78,8 +78,8 @@ const EXP_POLY: [f32; 7] = [1.0, 1.0, 0.499_999_9, 0.166_664_2, 0.041_668_225, 0
 #[cfg(target_arch = "x86_64")]
 const ATANH_POLY: [f32; 5] = [1.0, 0.333_331_58, 0.200_124_55, 0.139_803_02, 0.140_891_63];
 
-/// `(σ(x), σ'(x), σ''(x))` for softplus, one register of `f32` lanes, written for instruction sets with
-/// a fused multiply-add (the polynomials are Horner chains of [`Lanes::mul_add`]):
+/// `(σ(x), σ'(x), σ''(x))` for softplus on `U` registers of `f32` lanes, written for instruction sets
+/// with a fused multiply-add (the polynomials are Horner chains of [`Lanes::mul_add`]):
 ///
 /// * `e = e^−|x|` by `2ⁿ e^f`, `n = round(−|x| log₂e)`, `|f| ≤ ln 2 / 2`, `e^f` by a polynomial of
 ///   degree 6 ([`EXP_POLY`]), `−|x|` clamped at `−87` (`2ⁿ` stays normal);
@@ -133,9 +133,9 @@ pub(crate) unsafe fn softplus3<V: Lanes32, const U: usize>(x: [V; U]) -> [[V; U]
     }
 }
 
-/// The softplus activation pass of [`super::act::forward`] for `f32`, a register of `V` at a time
-/// ([`softplus3`]), the tangent products `t_k = σ' ⊙ u_k` from the register of `σ'`; a row's last
-/// `w mod W` elements one lane at a time ([`Scalar`]).
+/// The softplus activation pass of [`super::act::forward`] for `f32`, `U` registers of `V` at a time
+/// ([`softplus3`]; then single registers), the tangent products `t_k = σ' ⊙ u_k` from the registers of
+/// `σ'`; a row's last `w mod W` elements one lane at a time ([`Scalar`]).
 ///
 /// # Safety
 /// The instruction set of `V`; the slices as [`super::act::forward`] asserts them.
