@@ -145,7 +145,7 @@ const STEPS: &[Step] = &[
     },
     Step {
         name: "firmware",
-        what: "the QUBE bridge firmware builds for the RP2040 (UF2 written, size printed), fmt + clippy",
+        what: "the QUBE bridge firmware builds for the RP2040 (UF2 written, size printed), fmt + clippy, and lab-core lints clean for that target",
         needs: &[Need::FirmwareTarget],
         lane: "firmware",
         after: &[],
