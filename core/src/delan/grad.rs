@@ -13,7 +13,7 @@ use super::config::LossWeights;
 use super::data::TrainSet;
 use super::friction::{Prepared, Scales};
 use super::kernels::{self, Isa};
-use super::lanewise::{Lanewise, Pack, PACK};
+use super::lanewise::{inlined, lanes, Lanewise, Pack, PACK};
 use super::loss::{sample_backward, sample_forward, LossSums};
 use super::net::{assemble, assemble_backward, Consts, Delan, Workspace};
 use super::Real;
@@ -284,19 +284,23 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
     fn pack<const W: usize>(&mut self, r0: usize, valid: usize) {
         type P<R, const W: usize> = Pack<R, W>;
         let (rows, data) = (self.rows, self.data);
-        let row: [usize; W] = core::array::from_fn(|l| r0 + if l < valid { l } else { 0 });
-        let sample: [usize; W] = core::array::from_fn(|l| self.pairs[row[l] / 2] as usize + row[l] % 2);
-        let gather = |v: &[[R; N]]| -> [P<R, W>; N] {
-            core::array::from_fn(|k| Pack(core::array::from_fn(|l| v[sample[l]][k])))
-        };
+        let row: [usize; W] = lanes!(|l| r0 + if l < valid { l } else { 0 });
+        let sample: [usize; W] = lanes!(|l| self.pairs[row[l] / 2] as usize + row[l] % 2);
+        let gather = inlined(
+            #[inline(always)]
+            |v: &[[R; N]]| -> [P<R, W>; N] { lanes!(|k| Pack(lanes!(|l| v[sample[l]][k]))) },
+        );
         let (dq, ddq, tau) = (gather(&data.dq), gather(&data.ddq), gather(&data.tau));
         let z = self.z;
         // Head `j`, stream `s` of the pack's rows: `W` consecutive values for a whole pack.
         let at = |s: usize, j: usize| (j * (N + 1) + s) * rows;
-        let zf = |s: usize, j: usize| -> P<R, W> {
-            let z = &z[at(s, j)..];
-            Pack(core::array::from_fn(|l| if valid == W { z[r0 + l] } else { z[row[l]] }))
-        };
+        let zf = inlined(
+            #[inline(always)]
+            |s: usize, j: usize| -> P<R, W> {
+                let z = &z[at(s, j)..];
+                Pack(lanes!(|l| if valid == W { z[r0 + l] } else { z[row[l]] }))
+            },
+        );
         let st = assemble(self.consts, zf);
         let (tf, stribeck) = self.fric.force(&dq);
         let f = sample_forward(&st, &tf, &dq, &ddq, &tau);
@@ -333,24 +337,34 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
         if !self.want_grad {
             return;
         }
-        let eb_inv: [P<R, W>; N] = core::array::from_fn(|j| P::lw_splat(self.k_inv[j]) * f.e_inv[j]);
-        let eb_fwd: [P<R, W>; N] = core::array::from_fn(|j| P::lw_splat(self.k_fwd[j]) * f.e_fwd[j]);
+        let eb_inv: [P<R, W>; N] = lanes!(|j| P::lw_splat(self.k_inv[j]) * f.e_inv[j]);
+        let eb_fwd: [P<R, W>; N] = lanes!(|j| P::lw_splat(self.k_fwd[j]) * f.e_fwd[j]);
         let rb_e = P::lw_splat(self.k_con) * f.r_e;
         let bar = sample_backward(&f, &dq, &ddq, &eb_inv, &eb_fwd, rb_e, Pack(rb_t), Pack(rb_v));
         for l in 0..valid {
             self.vbar_star += bar.v.lane(l);
         }
         let zbar = &mut *self.zbar;
-        assemble_backward(self.consts, &st, zf, &bar.h, &bar.hk, &bar.g, bar.v, |s, j, v: P<R, W>| {
-            let zbar = &mut zbar[at(s, j)..];
-            if valid == W {
-                zbar[r0..r0 + W].copy_from_slice(&v.0);
-            } else {
-                for l in 0..valid {
-                    zbar[row[l]] = v.lane(l);
+        assemble_backward(
+            self.consts,
+            &st,
+            zf,
+            &bar.h,
+            &bar.hk,
+            &bar.g,
+            bar.v,
+            #[inline(always)]
+            |s, j, v: P<R, W>| {
+                let zbar = &mut zbar[at(s, j)..];
+                if valid == W {
+                    zbar[r0..r0 + W].copy_from_slice(&v.0);
+                } else {
+                    for l in 0..valid {
+                        zbar[row[l]] = v.lane(l);
+                    }
                 }
-            }
-        });
+            },
+        );
         let terms = self.fric.grad_terms(&dq, &stribeck, &bar.tf);
         for l in 0..valid {
             for (acc, t) in sums.friction.iter_mut().zip(&terms) {

@@ -102,6 +102,43 @@ impl<R: Real> Lanewise for R {
     }
 }
 
+/// `[f(0), f(1), …, f(W − 1)]`, always inlined. `core::array::from_fn` is only `#[inline]`: LLVM kept
+/// some of the mechanics' uses of it out of line, and an out-of-line generic function is compiled for
+/// the baseline instruction set, not for the `#[target_feature]` wrapper that calls it (the AVX-512
+/// mechanics ran parts of the packs' arithmetic as SSE2 code, four lanes at a time, the packs passed
+/// through memory; BENCHMARKS.md). The same calls of `f` in the same order.
+#[inline(always)]
+pub(crate) fn build<T: Copy, const W: usize>(mut f: impl FnMut(usize) -> T) -> [T; W] {
+    if W == 0 {
+        return core::array::from_fn(f);
+    }
+    let mut a = [f(0); W];
+    for (l, v) in a.iter_mut().enumerate().skip(1) {
+        *v = f(l);
+    }
+    a
+}
+
+/// [`build`] with its closure always inlined as well (LLVM kept some of the mechanics' closures out of
+/// line even inside an inlined `build`): `lanes!(|l| f(l))`.
+macro_rules! lanes {
+    (|$i:ident| $body:expr) => {
+        $crate::delan::lanewise::build(
+            #[inline(always)]
+            |$i| $body,
+        )
+    };
+}
+pub(crate) use lanes;
+
+/// The closure it is given: lets a closure bound by `let` carry `#[inline(always)]` (attributes on
+/// closure expressions are accepted as call arguments), for the closures of the per-sample mechanics
+/// that LLVM otherwise kept out of line (the same reason as [`build`]).
+#[inline(always)]
+pub(crate) fn inlined<F>(f: F) -> F {
+    f
+}
+
 /// `W` samples' values of one quantity, one per lane.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Pack<R: Real, const W: usize>(pub [R; W]);
@@ -115,12 +152,12 @@ impl<R: Real, const W: usize> Pack<R, W> {
 
     #[inline(always)]
     fn map(self, f: impl Fn(R) -> R) -> Self {
-        Pack(core::array::from_fn(|l| f(self.0[l])))
+        Pack(lanes!(|l| f(self.0[l])))
     }
 
     #[inline(always)]
     fn zip(self, o: Self, f: impl Fn(R, R) -> R) -> Self {
-        Pack(core::array::from_fn(|l| f(self.0[l], o.0[l])))
+        Pack(lanes!(|l| f(self.0[l], o.0[l])))
     }
 }
 
@@ -130,7 +167,11 @@ macro_rules! pack_binop {
             type Output = Self;
             #[inline(always)]
             fn $f(self, o: Self) -> Self {
-                self.zip(o, |a, b| a $op b)
+                self.zip(
+                    o,
+                    #[inline(always)]
+                    |a, b| a $op b,
+                )
             }
         }
         impl<R: Real, const W: usize> $tra for Pack<R, W> {
@@ -151,7 +192,10 @@ impl<R: Real, const W: usize> Neg for Pack<R, W> {
     type Output = Self;
     #[inline(always)]
     fn neg(self) -> Self {
-        self.map(|a| -a)
+        self.map(
+            #[inline(always)]
+            |a| -a,
+        )
     }
 }
 
@@ -164,19 +208,19 @@ impl<R: Real, const W: usize> Lanewise for Pack<R, W> {
     }
     #[inline(always)]
     fn lw_gt(self, o: Self) -> [bool; W] {
-        core::array::from_fn(|l| self.0[l] > o.0[l])
+        lanes!(|l| self.0[l] > o.0[l])
     }
     #[inline(always)]
     fn lw_ge(self, o: Self) -> [bool; W] {
-        core::array::from_fn(|l| self.0[l] >= o.0[l])
+        lanes!(|l| self.0[l] >= o.0[l])
     }
     #[inline(always)]
     fn lw_lt(self, o: Self) -> [bool; W] {
-        core::array::from_fn(|l| self.0[l] < o.0[l])
+        lanes!(|l| self.0[l] < o.0[l])
     }
     #[inline(always)]
     fn lw_select(m: [bool; W], a: Self, b: Self) -> Self {
-        Pack(core::array::from_fn(|l| if m[l] { a.0[l] } else { b.0[l] }))
+        Pack(lanes!(|l| if m[l] { a.0[l] } else { b.0[l] }))
     }
     #[inline(always)]
     fn lw_abs(self) -> Self {

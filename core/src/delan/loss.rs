@@ -23,7 +23,7 @@
 //! `H̄_k = q̇_k Ḡ_Ḣ − ½ c̄_k q̇ q̇ᵀ`, `ḡ = ē_inv − r̄ + r̄_E q̇`, `τ̄_f = −ē_inv + r̄ − r̄_E q̇`, `V̄ = r̄_V`.
 
 use super::config::LossWeights;
-use super::lanewise::Lanewise;
+use super::lanewise::{lanes, Lanewise};
 use super::net::Structure;
 use serde::{Deserialize, Serialize};
 
@@ -196,7 +196,7 @@ fn dot<R: Lanewise, const N: usize>(a: &[R; N], b: &[R; N]) -> R {
 
 #[inline(always)]
 fn mat_vec<R: Lanewise, const N: usize>(m: &[[R; N]; N], v: &[R; N]) -> [R; N] {
-    core::array::from_fn(|i| dot(&m[i], v))
+    lanes!(|i| dot(&m[i], v))
 }
 
 /// The forward quantities at one sample.
@@ -218,16 +218,16 @@ pub(crate) fn sample_forward<R: Lanewise, const N: usize>(
         }
     }
     let hdot_dq = mat_vec(&hdot, dq);
-    let c: [R; N] = core::array::from_fn(|k| hdot_dq[k] - half * dot(dq, &mat_vec(&st.hk[k], dq)));
+    let c: [R; N] = lanes!(|k| hdot_dq[k] - half * dot(dq, &mat_vec(&st.hk[k], dq)));
     let h_ddq = mat_vec(&st.h, ddq);
-    let e_inv: [R; N] = core::array::from_fn(|i| h_ddq[i] + c[i] + st.g[i] - tf[i] - tau[i]);
-    let rhs: [R; N] = core::array::from_fn(|i| tau[i] + tf[i] - c[i] - st.g[i]);
+    let e_inv: [R; N] = lanes!(|i| h_ddq[i] + c[i] + st.g[i] - tf[i] - tau[i]);
+    let rhs: [R; N] = lanes!(|i| tau[i] + tf[i] - c[i] - st.g[i]);
     let chol = cholesky(&st.h);
     let qdd_hat = cholesky_solve(&chol, &rhs);
-    let e_fwd: [R; N] = core::array::from_fn(|i| qdd_hat[i] - ddq[i]);
+    let e_fwd: [R; N] = lanes!(|i| qdd_hat[i] - ddq[i]);
     let kinetic_power = dot(dq, &h_ddq) + half * dot(dq, &hdot_dq);
     let potential_power = dot(dq, &st.g);
-    let work: [R; N] = core::array::from_fn(|i| tau[i] + tf[i]);
+    let work: [R; N] = lanes!(|i| tau[i] + tf[i]);
     let r_e = kinetic_power + potential_power - dot(dq, &work);
     let kinetic = half * dot(dq, &mat_vec(&st.h, dq));
     Fwd { chol, qdd_hat, e_inv, e_fwd, r_e, kinetic, kinetic_power, potential_power }
@@ -257,9 +257,9 @@ pub(crate) fn sample_backward<R: Lanewise, const N: usize>(
 ) -> Bar<R, N> {
     let half = R::lw_lit(0.5);
     let rbar = cholesky_solve(&f.chol, eb_fwd);
-    let cbar: [R; N] = core::array::from_fn(|i| eb_inv[i] - rbar[i]);
-    let g: [R; N] = core::array::from_fn(|i| cbar[i] + rb_e * dq[i]);
-    let tf: [R; N] = core::array::from_fn(|i| -g[i]);
+    let cbar: [R; N] = lanes!(|i| eb_inv[i] - rbar[i]);
+    let g: [R; N] = lanes!(|i| cbar[i] + rb_e * dq[i]);
+    let tf: [R; N] = lanes!(|i| -g[i]);
     let z0 = R::lw_lit(0.0);
     let mut h = [[z0; N]; N];
     let mut hdot = [[z0; N]; N];
