@@ -287,7 +287,7 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
         let row: [usize; W] = lanes!(|l| r0 + if l < valid { l } else { 0 });
         let sample: [usize; W] = lanes!(|l| self.pairs[row[l] / 2] as usize + row[l] % 2);
         let gather = inlined(
-            #[inline(always)]
+            #[cfg_attr(not(target_arch = "wasm32"), inline(always))]
             |v: &[[R; N]]| -> [P<R, W>; N] { lanes!(|k| Pack(lanes!(|l| v[sample[l]][k]))) },
         );
         let (dq, ddq, tau) = (gather(&data.dq), gather(&data.ddq), gather(&data.tau));
@@ -295,7 +295,7 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
         // Head `j`, stream `s` of the pack's rows: `W` consecutive values for a whole pack.
         let at = |s: usize, j: usize| (j * (N + 1) + s) * rows;
         let zf = inlined(
-            #[inline(always)]
+            #[cfg_attr(not(target_arch = "wasm32"), inline(always))]
             |s: usize, j: usize| -> P<R, W> {
                 let z = &z[at(s, j)..];
                 Pack(lanes!(|l| if valid == W { z[r0 + l] } else { z[row[l]] }))
@@ -353,7 +353,7 @@ impl<R: Real, const N: usize> Mechanics<'_, R, N> {
             &bar.hk,
             &bar.g,
             bar.v,
-            #[inline(always)]
+            #[cfg_attr(not(target_arch = "wasm32"), inline(always))]
             |s, j, v: P<R, W>| {
                 let zbar = &mut zbar[at(s, j)..];
                 if valid == W {

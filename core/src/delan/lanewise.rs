@@ -14,9 +14,11 @@ use super::real::Arithmetic;
 use super::Real;
 use core::ops::{Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
-/// Samples per [`Pack`] in the training loss: eight `f32` lanes fill one AVX2 register (two SIMD128
-/// registers, half an AVX-512 one), and four consecutive pairs of a batch fit one pack.
-pub(crate) const PACK: usize = 8;
+/// Samples per [`Pack`] in the training loss: natively eight (`f32` lanes fill one AVX2 register, half
+/// an AVX-512 one; sixteen were no faster), four consecutive pairs of a batch; in wasm four (one
+/// SIMD128 register, where V8 has sixteen of them; a pack of eight takes two: whole wasm steps were
+/// 3.5 % faster with four, BENCHMARKS.md). Any width gives the same bits.
+pub(crate) const PACK: usize = if cfg!(target_arch = "wasm32") { 4 } else { 8 };
 
 /// The arithmetic the per-sample mechanics need, lane by lane: implemented for the scalars ([`Real`])
 /// and for [`Pack`]s of them. Comparisons give a [`Mask`](Self::Mask) (`bool` for a scalar) that
@@ -102,14 +104,16 @@ impl<R: Real> Lanewise for R {
     }
 }
 
-/// `[f(0), f(1), …, f(W − 1)]`, always inlined. `core::array::from_fn` is only `#[inline]`: LLVM kept
-/// some of the mechanics' uses of it out of line, and an out-of-line generic function is compiled for
-/// the baseline instruction set, not for the `#[target_feature]` wrapper that calls it (the AVX-512
-/// mechanics ran parts of the packs' arithmetic as SSE2 code, four lanes at a time, the packs passed
-/// through memory; BENCHMARKS.md). The same calls of `f` in the same order.
+/// `[f(0), f(1), …, f(W − 1)]`, always inlined natively. `core::array::from_fn` is only `#[inline]`:
+/// LLVM kept some of the mechanics' uses of it out of line, and an out-of-line generic function is
+/// compiled for the baseline instruction set, not for the `#[target_feature]` wrapper that calls it
+/// (the AVX-512 mechanics ran parts of the packs' arithmetic as SSE2 code, four lanes at a time, the
+/// packs passed through memory; BENCHMARKS.md). In wasm, where every function has SIMD128, it is
+/// `from_fn` (forcing the inlining there made V8's code 3.5–6 % slower). The same calls of `f` in
+/// the same order either way.
 #[inline(always)]
 pub(crate) fn build<T: Copy, const W: usize>(mut f: impl FnMut(usize) -> T) -> [T; W] {
-    if W == 0 {
+    if W == 0 || cfg!(target_arch = "wasm32") {
         return core::array::from_fn(f);
     }
     let mut a = [f(0); W];
@@ -119,12 +123,12 @@ pub(crate) fn build<T: Copy, const W: usize>(mut f: impl FnMut(usize) -> T) -> [
     a
 }
 
-/// [`build`] with its closure always inlined as well (LLVM kept some of the mechanics' closures out of
-/// line even inside an inlined `build`): `lanes!(|l| f(l))`.
+/// [`build`] with its closure always inlined as well natively (LLVM kept some of the mechanics'
+/// closures out of line even inside an inlined `build`; not in wasm, as for `build`): `lanes!(|l| f(l))`.
 macro_rules! lanes {
     (|$i:ident| $body:expr) => {
         $crate::delan::lanewise::build(
-            #[inline(always)]
+            #[cfg_attr(not(target_arch = "wasm32"), inline(always))]
             |$i| $body,
         )
     };
@@ -133,7 +137,7 @@ pub(crate) use lanes;
 
 /// The closure it is given: lets a closure bound by `let` carry `#[inline(always)]` (attributes on
 /// closure expressions are accepted as call arguments), for the closures of the per-sample mechanics
-/// that LLVM otherwise kept out of line (the same reason as [`build`]).
+/// that LLVM otherwise kept out of line natively (the same reason as [`build`]).
 #[inline(always)]
 pub(crate) fn inlined<F>(f: F) -> F {
     f
@@ -169,7 +173,7 @@ macro_rules! pack_binop {
             fn $f(self, o: Self) -> Self {
                 self.zip(
                     o,
-                    #[inline(always)]
+                    #[cfg_attr(not(target_arch = "wasm32"), inline(always))]
                     |a, b| a $op b,
                 )
             }
@@ -193,7 +197,7 @@ impl<R: Real, const W: usize> Neg for Pack<R, W> {
     #[inline(always)]
     fn neg(self) -> Self {
         self.map(
-            #[inline(always)]
+            #[cfg_attr(not(target_arch = "wasm32"), inline(always))]
             |a| -a,
         )
     }
