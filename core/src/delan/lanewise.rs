@@ -203,28 +203,86 @@ impl<R: Real, const W: usize> Neg for Pack<R, W> {
     }
 }
 
+/// A comparison of two [`Pack`]s. Natively it is made lane by lane where [`Lanewise::lw_select`]
+/// consumes it: the compare and the choice in one expression per lane, which the compiler turns into a
+/// vector compare and a blend (a `[bool; W]` between them went through bytes: on AVX-512 the mask
+/// registers were rebuilt lane by lane, ≈ 7 % of the mechanics' time, BENCHMARKS.md). In wasm it is
+/// the `[bool; W]` (there the deferred compare was ≈ 1 % slower). The same comparison per lane either
+/// way, so the same choices and bits.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PackCmp<R: Real, const W: usize> {
+    #[cfg(not(target_arch = "wasm32"))]
+    a: [R; W],
+    #[cfg(not(target_arch = "wasm32"))]
+    b: [R; W],
+    #[cfg(not(target_arch = "wasm32"))]
+    op: CmpOp,
+    #[cfg(target_arch = "wasm32")]
+    holds: [bool; W],
+    #[cfg(target_arch = "wasm32")]
+    elem: core::marker::PhantomData<R>,
+}
+
+impl<R: Real, const W: usize> PackCmp<R, W> {
+    #[inline(always)]
+    fn new(a: [R; W], b: [R; W], op: CmpOp) -> Self {
+        #[cfg(not(target_arch = "wasm32"))]
+        return Self { a, b, op };
+        #[cfg(target_arch = "wasm32")]
+        return Self { holds: lanes!(|l| op.holds(a[l], b[l])), elem: core::marker::PhantomData };
+    }
+
+    /// Whether the comparison holds in lane `l`.
+    #[inline(always)]
+    fn lane(&self, l: usize) -> bool {
+        #[cfg(not(target_arch = "wasm32"))]
+        return self.op.holds(self.a[l], self.b[l]);
+        #[cfg(target_arch = "wasm32")]
+        return self.holds[l];
+    }
+}
+
+/// The comparison of a [`PackCmp`].
+#[derive(Clone, Copy, Debug)]
+enum CmpOp {
+    Gt,
+    Ge,
+    Lt,
+}
+
+impl CmpOp {
+    #[inline(always)]
+    fn holds<R: Real>(self, a: R, b: R) -> bool {
+        match self {
+            CmpOp::Gt => a > b,
+            CmpOp::Ge => a >= b,
+            CmpOp::Lt => a < b,
+        }
+    }
+}
+
 impl<R: Real, const W: usize> Lanewise for Pack<R, W> {
     type Elem = R;
-    type Mask = [bool; W];
+    type Mask = PackCmp<R, W>;
     #[inline(always)]
     fn lw_splat(x: R) -> Self {
         Pack([x; W])
     }
     #[inline(always)]
-    fn lw_gt(self, o: Self) -> [bool; W] {
-        lanes!(|l| self.0[l] > o.0[l])
+    fn lw_gt(self, o: Self) -> PackCmp<R, W> {
+        PackCmp::new(self.0, o.0, CmpOp::Gt)
     }
     #[inline(always)]
-    fn lw_ge(self, o: Self) -> [bool; W] {
-        lanes!(|l| self.0[l] >= o.0[l])
+    fn lw_ge(self, o: Self) -> PackCmp<R, W> {
+        PackCmp::new(self.0, o.0, CmpOp::Ge)
     }
     #[inline(always)]
-    fn lw_lt(self, o: Self) -> [bool; W] {
-        lanes!(|l| self.0[l] < o.0[l])
+    fn lw_lt(self, o: Self) -> PackCmp<R, W> {
+        PackCmp::new(self.0, o.0, CmpOp::Lt)
     }
     #[inline(always)]
-    fn lw_select(m: [bool; W], a: Self, b: Self) -> Self {
-        Pack(lanes!(|l| if m[l] { a.0[l] } else { b.0[l] }))
+    fn lw_select(m: PackCmp<R, W>, a: Self, b: Self) -> Self {
+        Pack(lanes!(|l| if m.lane(l) { a.0[l] } else { b.0[l] }))
     }
     #[inline(always)]
     fn lw_abs(self) -> Self {
