@@ -9,6 +9,12 @@
 //! code's order — comparisons become selects between the values the scalar code would have chosen
 //! between, and no multiply-add is fused — so a lane's results are the scalar results' bits (test
 //! `delan_grad_packed_mechanics_give_the_scalar_bits`).
+//!
+//! Natively, everything the packs' arithmetic calls must be inlined into those wrappers: a generic
+//! function left out of line is compiled for the baseline instruction set (SSE2, four lanes, the packs
+//! through memory). Hence [`build`] instead of `core::array::from_fn`, the `lanes!` macro for closures
+//! that build packs, and [`inlined`] for the closures the mechanics bind with `let`; check the
+//! disassembly of `run_avx512` for calls after changing the mechanics (BENCHMARKS.md, fifth stop).
 
 use super::real::Arithmetic;
 use super::Real;
