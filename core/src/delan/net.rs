@@ -575,7 +575,8 @@ impl<R: Real, const N: usize> Delan<R, N> {
             kernels::gemm(isa, s, wo, wi, input, wi, 1, w, wo, p, wo, false);
             let (pv, pt) = p[..s * wo].split_at(wo);
             let (xv, xt) = x[..s * wo].split_at_mut(wo);
-            kernels::act_forward(isa, self.arch.activation, 1, wo, pv, bias, xv, &mut d1[..wo], &mut d2[..wo], pt, xt);
+            let d2 = if act::stores_second(self.arch.activation) { &mut d2[..wo] } else { &mut [][..] };
+            kernels::act_forward(isa, self.arch.activation, 1, wo, pv, bias, xv, &mut d1[..wo], d2, pt, xt);
         }
         let last = lay.last_width();
         let m = lay.heads;
@@ -626,7 +627,8 @@ impl<R: Real, const N: usize> Delan<R, N> {
             let out = &mut after[0][..all * wo];
             let (pv, pt) = pre.split_at(rows * wo);
             let (ov, ot) = out.split_at_mut(rows * wo);
-            let (d1, d2) = (&mut ws.d1[l][..rows * wo], &mut ws.d2[l][..rows * wo]);
+            let second = if act::stores_second(self.arch.activation) { rows * wo } else { 0 };
+            let (d1, d2) = (&mut ws.d1[l][..rows * wo], &mut ws.d2[l][..second]);
             kernels::act_forward(isa, self.arch.activation, rows, wo, pv, bias, ov, d1, d2, pt, ot);
         }
         let last = lay.last_width();
@@ -669,7 +671,9 @@ impl<R: Real, const N: usize> Delan<R, N> {
         for l in (0..depth).rev() {
             let (wi, wo) = (lay.widths[l], lay.widths[l + 1]);
             let g = &mut ga[..all * wo];
-            let (d1, d2) = (&d1[l][..rows * wo], &d2[l][..rows * wo]);
+            // Empty for softplus: its backward recomputes `σ''` from `σ'`.
+            let second = if act::stores_second(self.arch.activation) { rows * wo } else { 0 };
+            let (d1, d2) = (&d1[l][..rows * wo], &d2[l][..second]);
             let gbias = &mut grad[lay.bias[l]..lay.bias[l] + wo];
             kernels::act_backward(isa, N, &pre[l][..all * wo], d1, d2, g, gbias);
             let input: &[R] = if l == 0 { &x0[..all * wi] } else { &out[l - 1][..all * wi] };
@@ -719,8 +723,13 @@ impl<R: Real> Workspace<R> {
         let depth = lay.depth();
         let wmax = lay.widths.iter().copied().max().unwrap_or(1);
         let cap = self.capacity;
-        if cap >= rows && self.pre.len() == depth && self.x0.len() == s * cap * lay.widths[0] {
-            let same = (0..depth).all(|l| self.pre[l].len() == s * cap * lay.widths[l + 1]);
+        let stores_second = act::stores_second(net.arch.activation);
+        if cap >= rows && self.pre.len() == depth && self.x0.len() == s * cap * lay.widths[0] && self.d2.len() == depth
+        {
+            let same = (0..depth).all(|l| {
+                self.pre[l].len() == s * cap * lay.widths[l + 1]
+                    && self.d2[l].len() == if stores_second { cap * lay.widths[l + 1] } else { 0 }
+            });
             if same && self.z.len() == s * cap * lay.heads && self.ga.len() == s * cap * wmax {
                 self.rows = rows;
                 return;
@@ -732,7 +741,8 @@ impl<R: Real> Workspace<R> {
         self.pre = (0..depth).map(|l| vec![R::ZERO; s * rows * lay.widths[l + 1]]).collect();
         self.out = self.pre.clone();
         self.d1 = (0..depth).map(|l| vec![R::ZERO; rows * lay.widths[l + 1]]).collect();
-        self.d2 = self.d1.clone();
+        // `σ''` only where the activation's backward does not recompute it (tanh).
+        self.d2 = if stores_second { self.d1.clone() } else { vec![Vec::new(); depth] };
         self.z = vec![R::ZERO; s * rows * lay.heads];
         self.zbar = self.z.clone();
         self.ga = vec![R::ZERO; s * rows * wmax];

@@ -201,16 +201,21 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
         pre[2] = R::from_f64(100.0);
         pre[3] = R::from_f64(-100.0);
         let bias = random::<R>(w, &mut rng);
-        let (mut h, mut d1, mut d2) = (vec![R::ZERO; n], vec![R::ZERO; n], vec![R::ZERO; n]);
+        // `σ''` is stored for tanh only; softplus's backward recomputes it as `σ'(1 − σ')`.
+        let stored = kernels::stores_second(act);
+        let n2 = if stored { n } else { 0 };
+        let (mut h, mut d1, mut d2) = (vec![R::ZERO; n], vec![R::ZERO; n], vec![R::ZERO; n2]);
         // The tangents of the same pass (two streams), checked below.
         let n_tan = 2;
         let u = random::<R>((n_tan + 1) * n, &mut rng);
         let mut t = vec![R::ZERO; n_tan * n];
         kernels::act_forward(isa, act, rows, w, &pre, &bias, &mut h, &mut d1, &mut d2, &u[n..], &mut t);
         // Without tangent streams: the same value stream.
-        let (mut h0, mut d10, mut d20) = (vec![R::ZERO; n], vec![R::ZERO; n], vec![R::ZERO; n]);
+        let (mut h0, mut d10, mut d20) = (vec![R::ZERO; n], vec![R::ZERO; n], vec![R::ZERO; n2]);
         kernels::act_forward(isa, act, rows, w, &pre, &bias, &mut h0, &mut d10, &mut d20, &[], &mut []);
         assert!(h == h0 && d1 == d10 && d2 == d20, "{} {act:?}: the tangents change the value stream", isa.name());
+        // The `σ''` the backward uses, in R.
+        let second = |e: usize| if stored { d2[e] } else { d1[e] * (R::ONE - d1[e]) };
         for r in 0..rows {
             for j in 0..w {
                 let e = r * w + j;
@@ -220,7 +225,7 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
                 let what = format!("{} {} {act:?}({x})", isa.name(), R::NAME);
                 assert_close(&format!("{what} σ"), h[e].to_f64(), s0, tol, tol);
                 assert_close(&format!("{what} σ'"), d1[e].to_f64(), s1, tol, tol);
-                assert_close(&format!("{what} σ''"), d2[e].to_f64(), s2, tol, tol);
+                assert_close(&format!("{what} σ''"), second(e).to_f64(), s2, tol, tol);
             }
         }
         // Tangents and the backward combination against their definitions.
@@ -244,7 +249,7 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
             let mut a = g0[e] * d1[e];
             for k in 0..n_tan {
                 let o = (k + 1) * n + e;
-                a += d2[e] * (u[o] * g0[o]);
+                a += second(e) * (u[o] * g0[o]);
                 assert_eq!(g[o].to_f64().to_bits(), (g0[o] * d1[e]).to_f64().to_bits(), "{} ū [{o}]", isa.name());
             }
             assert_eq!(g[e].to_f64().to_bits(), a.to_f64().to_bits(), "{} ā [{e}]", isa.name());
@@ -254,7 +259,7 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
             for k in 0..n_tan {
                 let o = (k + 1) * n + e;
                 assert_close("tangent", t[k * n + e].to_f64(), d1[e].to_f64() * u[o].to_f64(), tol, tol);
-                want += d2[e].to_f64() * u[o].to_f64() * g0[o].to_f64();
+                want += second(e).to_f64() * u[o].to_f64() * g0[o].to_f64();
                 assert_close("ū", g[o].to_f64(), d1[e].to_f64() * g0[o].to_f64(), tol, tol);
             }
             assert_close("ā", g[e].to_f64(), want, 4.0 * tol, 4.0 * tol);

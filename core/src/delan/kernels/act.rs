@@ -40,14 +40,14 @@ fn softplus3_given_exp<T: Lanewise>(x: T, e: T) -> (T, T, T) {
 /// activation pass took ≈ 15 % less time than with 32 in the training profile, BENCHMARKS.md).
 const BLOCK: usize = 64;
 
-/// [`softplus3`] over one block of [`BLOCK`] elements, in stages (the exponential of every element,
-/// then the rest): each stage is a short loop of independent vectors, so the out-of-order core overlaps
-/// many more of the polynomial chains than one long loop body allows. Same operations per element,
-/// same bits.
+/// `σ` and `σ'` of [`softplus3`] over one block of [`BLOCK`] elements, in stages (the exponential of
+/// every element, then the rest): each stage is a short loop of independent vectors, so the
+/// out-of-order core overlaps many more of the polynomial chains than one long loop body allows. Same
+/// operations per element, same bits.
 #[inline(always)]
-fn softplus3_block<R: Real>(p: &[R], bias: &[R], h: &mut [R], d1: &mut [R], d2: &mut [R]) {
+fn softplus3_block<R: Real>(p: &[R], bias: &[R], h: &mut [R], d1: &mut [R]) {
     let (p, bias) = (&p[..BLOCK], &bias[..BLOCK]);
-    let (h, d1, d2) = (&mut h[..BLOCK], &mut d1[..BLOCK], &mut d2[..BLOCK]);
+    let (h, d1) = (&mut h[..BLOCK], &mut d1[..BLOCK]);
     let mut x = [R::ZERO; BLOCK];
     let mut e = [R::ZERO; BLOCK];
     for i in 0..BLOCK {
@@ -55,8 +55,22 @@ fn softplus3_block<R: Real>(p: &[R], bias: &[R], h: &mut [R], d1: &mut [R], d2: 
         e[i] = R::exp_nonpos(-x[i].abs());
     }
     for i in 0..BLOCK {
-        (h[i], d1[i], d2[i]) = softplus3_given_exp(x[i], e[i]);
+        (h[i], d1[i], _) = softplus3_given_exp(x[i], e[i]);
     }
+}
+
+/// Whether the backward pass of `act` needs `σ''` stored by the forward pass (see
+/// [`super::stores_second`]).
+#[inline(always)]
+pub(crate) fn stores_second(act: Activation) -> bool {
+    act == Activation::Tanh
+}
+
+/// `σ''` of softplus from `σ'`: `σ'(1 − σ')` (the subtraction exact where `σ'` is near 1; the absolute
+/// error stays below an ulp of 1, as `σ'`'s own).
+#[inline(always)]
+pub(crate) fn softplus_second_from_first<R: Real>(s1: R) -> R {
+    s1 * (R::ONE - s1)
 }
 
 /// `(σ(x), σ'(x), σ''(x))` for `σ = tanh`: `σ' = 1 − t²`, `σ'' = −2 t (1 − t²)`.
@@ -72,10 +86,10 @@ pub(crate) fn tanh3<R: Real>(x: R) -> (R, R, R) {
 }
 
 /// One layer's activation: for each of `rows` rows of width `w` of the value stream, `a = pre + bias`,
-/// `h = σ(a)`, `d1 = σ'(a)`, `d2 = σ''(a)`, and the tangent streams `t_k = d1 ⊙ u_k` (`u`, `t`: whole
-/// blocks of `rows · w` each, any number of them) right after each row's `d1`, while it is in
-/// registers and L1 (one pass instead of two). `pre`, `h`, `d1`, `d2` hold `rows · w` elements
-/// (`bias`: `w`).
+/// `h = σ(a)`, `d1 = σ'(a)`, `d2 = σ''(a)` where [`stores_second`] (else `d2` is not touched and may be
+/// empty), and the tangent streams `t_k = d1 ⊙ u_k` (`u`, `t`: whole blocks of `rows · w` each, any
+/// number of them) right after each row's `d1`, while it is in registers and L1 (one pass instead of
+/// two). `pre`, `h`, `d1` (and a stored `d2`) hold `rows · w` elements (`bias`: `w`).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn forward<R: Real>(
@@ -91,7 +105,7 @@ pub(crate) fn forward<R: Real>(
     t: &mut [R],
 ) {
     let n = rows * w;
-    let (pre, h, d1, d2) = (&pre[..n], &mut h[..n], &mut d1[..n], &mut d2[..n]);
+    let (pre, h, d1) = (&pre[..n], &mut h[..n], &mut d1[..n]);
     let bias = &bias[..w];
     let n_tan = u.len().checked_div(n).unwrap_or(0);
     let (u, t) = (&u[..n_tan * n], &mut t[..n_tan * n]);
@@ -108,7 +122,7 @@ pub(crate) fn forward<R: Real>(
         Activation::Softplus => {
             for r in 0..rows {
                 let o = r * w;
-                let (p, hh, a, b) = (&pre[o..o + w], &mut h[o..o + w], &mut d1[o..o + w], &mut d2[o..o + w]);
+                let (p, hh, a) = (&pre[o..o + w], &mut h[o..o + w], &mut d1[o..o + w]);
                 let whole = w - w % BLOCK;
                 for j0 in (0..whole).step_by(BLOCK) {
                     softplus3_block(
@@ -116,20 +130,19 @@ pub(crate) fn forward<R: Real>(
                         &bias[j0..j0 + BLOCK],
                         &mut hh[j0..j0 + BLOCK],
                         &mut a[j0..j0 + BLOCK],
-                        &mut b[j0..j0 + BLOCK],
                     );
                     tangents(&a[j0..j0 + BLOCK], t, o + j0, BLOCK);
                 }
                 for j in whole..w {
-                    let (s0, s1, s2) = softplus3(p[j] + bias[j]);
+                    let (s0, s1, _) = softplus3(p[j] + bias[j]);
                     hh[j] = s0;
                     a[j] = s1;
-                    b[j] = s2;
                 }
                 tangents(&a[whole..w], t, o + whole, w - whole);
             }
         }
         Activation::Tanh => {
+            let d2 = &mut d2[..n];
             for r in 0..rows {
                 let o = r * w;
                 let (p, hh, a, b) = (&pre[o..o + w], &mut h[o..o + w], &mut d1[o..o + w], &mut d2[o..o + w]);
@@ -149,11 +162,13 @@ pub(crate) fn forward<R: Real>(
 /// `len(d1)`), `u = [· ; u_1 … u_n_tan]` (the tangent pre-activations, same layout); on exit
 /// `g = [ā ; ū_1 …]` with `ā = σ' ⊙ h̄ + σ'' ⊙ Σ_k u_k ⊙ t̄_k` and `ū_k = σ' ⊙ t̄_k`; and the layer's
 /// bias gradient `gbias[j] += Σ_r ā[r·w + j]` over the rows of width `w = len(gbias)`, in row order
-/// (nothing for an empty `gbias`).
+/// (nothing for an empty `gbias`). `σ''` is `d2`, or for an empty `d2` softplus's `σ'(1 − σ')`
+/// ([`softplus_second_from_first`]).
 #[inline(always)]
 pub(crate) fn backward<R: Real>(n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R], gbias: &mut [R]) {
     let n = d1.len();
-    let d2 = &d2[..n];
+    let stored = !d2.is_empty();
+    let d2 = &d2[..if stored { n } else { 0 }];
     let (gv, gt) = g.split_at_mut(n);
     for e in 0..n {
         gv[e] *= d1[e];
@@ -161,9 +176,16 @@ pub(crate) fn backward<R: Real>(n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &m
     for k in 0..n_tan {
         let uk = &u[(k + 1) * n..(k + 2) * n];
         let tk = &mut gt[k * n..(k + 1) * n];
-        for e in 0..n {
-            gv[e] += d2[e] * (uk[e] * tk[e]);
-            tk[e] *= d1[e];
+        if stored {
+            for e in 0..n {
+                gv[e] += d2[e] * (uk[e] * tk[e]);
+                tk[e] *= d1[e];
+            }
+        } else {
+            for e in 0..n {
+                gv[e] += softplus_second_from_first(d1[e]) * (uk[e] * tk[e]);
+                tk[e] *= d1[e];
+            }
         }
     }
     let w = gbias.len();

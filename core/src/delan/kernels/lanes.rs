@@ -149,16 +149,15 @@ pub(crate) unsafe fn softplus_forward<V: Lanes32, const U: usize>(
     bias: &[f32],
     h: &mut [f32],
     d1: &mut [f32],
-    d2: &mut [f32],
     u: &[f32],
     t: &mut [f32],
 ) {
     let n = rows * w;
-    assert!(pre.len() >= n && h.len() >= n && d1.len() >= n && d2.len() >= n && bias.len() >= w);
+    assert!(pre.len() >= n && h.len() >= n && d1.len() >= n && bias.len() >= w);
     let n_tan = u.len().checked_div(n).unwrap_or(0);
     assert!(u.len() == n_tan * n && t.len() == n_tan * n);
-    let (pp, bp, hp, ap, cp, up, tp) =
-        (pre.as_ptr(), bias.as_ptr(), h.as_mut_ptr(), d1.as_mut_ptr(), d2.as_mut_ptr(), u.as_ptr(), t.as_mut_ptr());
+    let (pp, bp, hp, ap, up, tp) =
+        (pre.as_ptr(), bias.as_ptr(), h.as_mut_ptr(), d1.as_mut_ptr(), u.as_ptr(), t.as_mut_ptr());
     // `U` registers (or elements) at offset `o` of the value stream, `j` of the row.
     #[inline(always)]
     unsafe fn some<L: Lanes32, const U: usize>(
@@ -167,20 +166,19 @@ pub(crate) unsafe fn softplus_forward<V: Lanes32, const U: usize>(
         n: usize,
         n_tan: usize,
         p: [*const f32; 3],
-        q: [*mut f32; 4],
+        q: [*mut f32; 3],
     ) {
         let [pp, bp, up] = p;
-        let [hp, ap, cp, tp] = q;
+        let [hp, ap, tp] = q;
         // SAFETY: `o + U·W ≤ n` and `j + U·W ≤ w` (the caller), so every offset is inside its slice.
         unsafe {
             let x: [L; U] =
                 core::array::from_fn(|i| L::add(L::load(pp.add(o + i * L::W)), L::load(bp.add(j + i * L::W))));
-            let [s0, s1, s2] = softplus3::<L, U>(x);
+            let [s0, s1, _] = softplus3::<L, U>(x);
             for i in 0..U {
                 let oi = o + i * L::W;
                 L::store(hp.add(oi), s0[i]);
                 L::store(ap.add(oi), s1[i]);
-                L::store(cp.add(oi), s2[i]);
                 for k in 0..n_tan {
                     L::store(tp.add(k * n + oi), L::mul(s1[i], L::load(up.add(k * n + oi))));
                 }
@@ -191,7 +189,7 @@ pub(crate) unsafe fn softplus_forward<V: Lanes32, const U: usize>(
     let (whole, vectors) = (w - w % step, w - w % V::W);
     for r in 0..rows {
         let r0 = r * w;
-        let (p, q) = ([pp, bp, up], [hp, ap, cp, tp]);
+        let (p, q) = ([pp, bp, up], [hp, ap, tp]);
         // SAFETY: the lengths are asserted above; the instruction set is the caller's.
         unsafe {
             for j in (0..whole).step_by(step) {
@@ -210,12 +208,12 @@ pub(crate) unsafe fn softplus_forward<V: Lanes32, const U: usize>(
 /// [`super::act::backward`] a register at a time, in one pass (each register of `ā` is read and
 /// written once, its tangents next to it, the bias gradient added from the register): the same
 /// operations per element in the same order as the portable three passes (a multiply and an add, never
-/// fused), so the same bits on every instruction set; the last `len mod W` elements of a row one at a
-/// time.
+/// fused; for an empty `d2`, softplus's `σ'' = σ'(1 − σ')` as there), so the same bits on every
+/// instruction set; the last `len mod W` elements of a row one at a time.
 ///
 /// # Safety
 /// The instruction set of `V`; `u` and `g` hold `n_tan + 1` blocks of `d1.len()`, `d2` as many as
-/// `d1`, and `gbias` is empty or has a length that divides `d1.len()`.
+/// `d1` or none, and `gbias` is empty or has a length that divides `d1.len()`.
 #[cfg_attr(not(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))), allow(dead_code))]
 #[inline(always)]
 pub(crate) unsafe fn act_backward<V: Lanes>(
@@ -225,21 +223,50 @@ pub(crate) unsafe fn act_backward<V: Lanes>(
     d2: &[V::E],
     g: &mut [V::E],
     gbias: &mut [V::E],
-) {
+) where
+    V::E: crate::delan::Real,
+{
+    // SAFETY: forwarded.
+    unsafe {
+        if d2.is_empty() {
+            act_backward_with::<V, false>(n_tan, u, d1, d2, g, gbias)
+        } else {
+            act_backward_with::<V, true>(n_tan, u, d1, d2, g, gbias)
+        }
+    }
+}
+
+/// [`act_backward`] with `σ''` loaded from `d2` (`STORED`) or computed from `σ'`.
+#[cfg_attr(not(any(target_arch = "x86_64", all(target_arch = "wasm32", target_feature = "simd128"))), allow(dead_code))]
+#[inline(always)]
+unsafe fn act_backward_with<V: Lanes, const STORED: bool>(
+    n_tan: usize,
+    u: &[V::E],
+    d1: &[V::E],
+    d2: &[V::E],
+    g: &mut [V::E],
+    gbias: &mut [V::E],
+) where
+    V::E: crate::delan::Real,
+{
     let n = d1.len();
-    assert!(d2.len() >= n && u.len() >= (n_tan + 1) * n && g.len() >= (n_tan + 1) * n);
+    assert!((!STORED || d2.len() >= n) && u.len() >= (n_tan + 1) * n && g.len() >= (n_tan + 1) * n);
     let w = if gbias.is_empty() { n } else { gbias.len() };
     assert!(w == 0 || n % w == 0);
     let bias = !gbias.is_empty();
     let (up, ap, cp, gp, bp) = (u.as_ptr(), d1.as_ptr(), d2.as_ptr(), g.as_mut_ptr(), gbias.as_mut_ptr());
     let vectors = w - w % V::W;
-    // SAFETY: every offset below is `< n` within a block (rows of `w`), or `< w` in `gbias`.
+    let one_e = <V::E as crate::delan::Real>::ONE;
+    // SAFETY: every offset below is `< n` within a block (rows of `w`), or `< w` in `gbias`; `d2` is read
+    // only when `STORED`.
     unsafe {
+        let one = V::splat(&one_e);
         for r0 in (0..n).step_by(w.max(1)) {
             let mut j = 0;
             while j < vectors {
                 let o = r0 + j;
-                let (s1, s2) = (V::load(ap.add(o)), V::load(cp.add(o)));
+                let s1 = V::load(ap.add(o));
+                let s2 = if STORED { V::load(cp.add(o)) } else { V::mul(s1, V::sub(one, s1)) };
                 let mut a = V::mul(V::load(gp.add(o)), s1);
                 for k in 1..=n_tan {
                     let tk = gp.add(k * n + o);
@@ -255,16 +282,17 @@ pub(crate) unsafe fn act_backward<V: Lanes>(
             }
             for j in vectors..w {
                 let o = r0 + j;
-                let (s1, s2) = (*ap.add(o), *cp.add(o));
+                let s1 = *ap.add(o);
+                let s2 = if STORED { *cp.add(o) } else { super::act::softplus_second_from_first(s1) };
                 let mut a = *gp.add(o) * s1;
                 for k in 1..=n_tan {
                     let tk = gp.add(k * n + o);
-                    a = a + s2 * (*up.add(k * n + o) * *tk);
-                    *tk = *tk * s1;
+                    a += s2 * (*up.add(k * n + o) * *tk);
+                    *tk *= s1;
                 }
                 *gp.add(o) = a;
                 if bias {
-                    *bp.add(j) = *bp.add(j) + a;
+                    *bp.add(j) += a;
                 }
             }
         }

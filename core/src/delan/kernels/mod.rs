@@ -379,9 +379,18 @@ pub fn gemm_nt<R: Real>(
     }
 }
 
-/// Activation of one layer: the value stream's `h = σ(pre + bias)`, `d1 = σ'`, `d2 = σ''` over
-/// `rows × w`, and the tangent streams `t_k = d1 ⊙ u_k` (`u`, `t`: whole blocks of `rows · w` each,
-/// none for `u = t = []`) in the same pass.
+/// Whether [`act_forward`] stores `σ''` for `act` (tanh, whose `σ'' = −2 t σ'` needs the sign of
+/// `t`), rather than leaving it to [`act_backward`] to recompute from `σ'` (softplus: `σ'(1 − σ')`; one
+/// stream fewer to write and read, a training step ≈ 2 % faster, BENCHMARKS.md, fifth stop).
+pub fn stores_second(act: Activation) -> bool {
+    act::stores_second(act)
+}
+
+/// Activation of one layer: the value stream's `h = σ(pre + bias)`, `d1 = σ'` and, for an activation
+/// whose backward needs it stored ([`stores_second`]: tanh), `d2 = σ''` over `rows × w` (softplus
+/// leaves `d2`, which may be empty, alone: [`act_backward`] recomputes its `σ''` from `σ'`), and the
+/// tangent streams `t_k = d1 ⊙ u_k` (`u`, `t`: whole blocks of `rows · w` each, none for `u = t = []`)
+/// in the same pass.
 #[allow(unused_unsafe, clippy::too_many_arguments)] // no unsafe arm on targets without SIMD dispatch
 pub fn act_forward<R: Real>(
     isa: Isa,
@@ -436,7 +445,7 @@ pub(crate) fn run_kernel<K: Kernel>(isa: Isa, k: &mut K) {
 /// `len(d1)`), `u = [· ; u_1 … u_n_tan]` (the tangent pre-activations, same layout); on exit
 /// `g = [ā ; ū_1 …]` with `ā = σ' ⊙ h̄ + σ'' ⊙ Σ_k u_k ⊙ t̄_k` and `ū_k = σ' ⊙ t̄_k`; and the layer's
 /// bias gradient `gbias[j] += Σ_r ā[r·w + j]` over the rows of width `w = len(gbias)`, in row order
-/// (nothing for an empty `gbias`).
+/// (nothing for an empty `gbias`). `σ''` is `d2`, or for an empty `d2` softplus's `σ'(1 − σ')`.
 #[allow(unused_unsafe)] // no unsafe arm on targets without SIMD dispatch
 pub fn act_backward<R: Real>(isa: Isa, n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R], gbias: &mut [R]) {
     assert!(gbias.is_empty() || d1.len() % gbias.len() == 0, "act_backward: rows of width len(gbias)");

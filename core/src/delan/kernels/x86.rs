@@ -331,7 +331,7 @@ macro_rules! wrappers {
                 // SAFETY: the element type is matched before the casts; the feature is the caller's.
                 unsafe {
                     use super::{same as c, same_mut as m};
-                    lanes::softplus_forward::<$l32, 4>(rows, w, c(pre), c(bias), m(h), m(d1), m(d2), c(u), m(t))
+                    lanes::softplus_forward::<$l32, 4>(rows, w, c(pre), c(bias), m(h), m(d1), c(u), m(t))
                 }
             } else {
                 super::act::forward(act, rows, w, pre, bias, h, d1, d2, u, t)
