@@ -675,7 +675,7 @@ impl<R: Real, const N: usize> Delan<R, N> {
             let second = if act::stores_second(self.arch.activation) { rows * wo } else { 0 };
             let (d1, d2) = (&d1[l][..rows * wo], &d2[l][..second]);
             let gbias = &mut grad[lay.bias[l]..lay.bias[l] + wo];
-            kernels::act_backward(isa, N, &pre[l][..all * wo], d1, d2, g, gbias);
+            kernels::act_backward(isa, self.arch.activation, N, &pre[l][..all * wo], d1, d2, g, gbias);
             let input: &[R] = if l == 0 { &x0[..all * wi] } else { &out[l - 1][..all * wi] };
             {
                 let gw = &mut grad[lay.weight[l]..lay.weight[l] + wi * wo];

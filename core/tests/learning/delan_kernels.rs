@@ -233,9 +233,9 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
         let mut g = g0.clone();
         let gbias0 = random::<R>(w, &mut rng);
         let mut gbias = gbias0.clone();
-        kernels::act_backward(isa, n_tan, &u, &d1, &d2, &mut g, &mut gbias);
+        kernels::act_backward(isa, act, n_tan, &u, &d1, &d2, &mut g, &mut gbias);
         let mut g_alone = g0.clone();
-        kernels::act_backward(isa, n_tan, &u, &d1, &d2, &mut g_alone, &mut []);
+        kernels::act_backward(isa, act, n_tan, &u, &d1, &d2, &mut g_alone, &mut []);
         assert!(g == g_alone, "{}: the bias gradient changes the adjoints", isa.name());
         for j in 0..w {
             let mut want = gbias0[j];

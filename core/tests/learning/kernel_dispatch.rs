@@ -11,6 +11,15 @@ fn regression_gemm_shapes_that_overflow_usize_are_refused_not_wrapped() {
     gemm(Isa::Scalar, usize::MAX / 2 + 2, 1, 1, &a, 1, 1, &b, 1, &mut c, 2, false);
 }
 
+#[test]
+#[should_panic(expected = "act_backward: Tanh with σ'' stored: false")]
+fn regression_tanh_backward_without_its_second_derivative_is_refused_not_given_softplus() {
+    // An empty `d2` means softplus's `σ'(1 − σ')`; for tanh that would be a wrong gradient, silently.
+    let (u, d1, mut g) = ([0f32; 3], [0.5f32; 1], [0f32; 3]);
+    let act = lab_core::delan::config::Activation::Tanh;
+    act_backward(Isa::Scalar, act, 2, &u, &d1, &[], &mut g, &mut []);
+}
+
 /// The kernels' own CPUID reading agrees with the standard library's feature detection.
 #[cfg(target_arch = "x86_64")]
 #[test]

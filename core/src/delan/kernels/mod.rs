@@ -445,10 +445,23 @@ pub(crate) fn run_kernel<K: Kernel>(isa: Isa, k: &mut K) {
 /// `len(d1)`), `u = [· ; u_1 … u_n_tan]` (the tangent pre-activations, same layout); on exit
 /// `g = [ā ; ū_1 …]` with `ā = σ' ⊙ h̄ + σ'' ⊙ Σ_k u_k ⊙ t̄_k` and `ū_k = σ' ⊙ t̄_k`; and the layer's
 /// bias gradient `gbias[j] += Σ_r ā[r·w + j]` over the rows of width `w = len(gbias)`, in row order
-/// (nothing for an empty `gbias`). `σ''` is `d2`, or for an empty `d2` softplus's `σ'(1 − σ')`.
-#[allow(unused_unsafe)] // no unsafe arm on targets without SIMD dispatch
-pub fn act_backward<R: Real>(isa: Isa, n_tan: usize, u: &[R], d1: &[R], d2: &[R], g: &mut [R], gbias: &mut [R]) {
+/// (nothing for an empty `gbias`). `σ''` is `d2` where [`act_forward`] stored it for `act`
+/// ([`stores_second`]), else (softplus, `d2` empty) `σ'(1 − σ')`.
+#[allow(unused_unsafe, clippy::too_many_arguments)] // no unsafe arm on targets without SIMD dispatch
+pub fn act_backward<R: Real>(
+    isa: Isa,
+    act: Activation,
+    n_tan: usize,
+    u: &[R],
+    d1: &[R],
+    d2: &[R],
+    g: &mut [R],
+    gbias: &mut [R],
+) {
     assert!(gbias.is_empty() || d1.len() % gbias.len() == 0, "act_backward: rows of width len(gbias)");
+    // An empty `d2` means "recompute softplus's `σ''`": a tanh caller that forgot its `σ''` must not get
+    // softplus's silently.
+    assert_eq!(stores_second(act), !d2.is_empty(), "act_backward: {act:?} with σ'' stored: {}", !d2.is_empty());
     // SAFETY: each arm runs only where its instruction set is available.
     unsafe {
         match isa {
