@@ -32,6 +32,9 @@ fn check_gemm<R: Real>(isa: Isa, tol: f64) {
         (195, 64, 2),
         (4, 64, 195),
         (9, 40, 3),
+        (8, 64, 70),
+        (11, 48, 33),
+        (10, 64, 130),
     ];
     for &(m, n, k) in &shapes {
         for transposed_a in [false, true] {
@@ -71,7 +74,21 @@ fn check_gemm<R: Real>(isa: Isa, tol: f64) {
 /// bits of that row computed alone.
 fn check_gemm_rows_alone<R: Real>(isa: Isa) {
     let mut rng = Rng::seed_from_u64(9);
-    for &(m, n, k) in &[(195, 64, 4), (195, 64, 1), (13, 80, 3), (4, 64, 195), (4, 70, 300), (9, 64, 64), (7, 19, 2)] {
+    // Rows left over after the six-row blocks: 4 (64 = 10 · 6 + 4, one broadcasts-first block), 2
+    // (8), 3 + 2 (11), 4 with sums beyond one panel (10).
+    for &(m, n, k) in &[
+        (195, 64, 4),
+        (195, 64, 1),
+        (13, 80, 3),
+        (4, 64, 195),
+        (4, 70, 300),
+        (9, 64, 64),
+        (7, 19, 2),
+        (64, 64, 195),
+        (8, 48, 33),
+        (11, 40, 70),
+        (10, 64, 300),
+    ] {
         for transposed_a in [false, true] {
             let (rsa, csa) = if transposed_a { (1, m) } else { (k, 1) };
             let a = random::<R>((m - 1) * rsa + (k - 1) * csa + 1, &mut rng);
