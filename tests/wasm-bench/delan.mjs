@@ -1,8 +1,33 @@
 // Times the DeLaN workload in wasm: node delan.mjs [steps] [evals]
 // (the same code `lab-native bench --json` times natively; one thread).
+// node delan.mjs --products [rows]: each matrix product of a step alone (as `lab-native bench
+// --products`; best of five, default one chunk's 195 rows), one JSON object.
 import { createRequire } from 'node:module';
 const require = createRequire(import.meta.url);
-const { DelanTrain, DelanEval, delan_kernels, delan_multiply_add_peak } = require(process.env.LAB_WASM_BENCH_PKG || './pkg/lab_wasm_bench.js');
+const { DelanTrain, DelanEval, DelanProduct, delan_kernels, delan_multiply_add_peak } = require(process.env.LAB_WASM_BENCH_PKG || './pkg/lab_wasm_bench.js');
+if (process.argv[2] === '--products') {
+  const rows = Number(process.argv[3] ?? 195);
+  const products = [];
+  for (let i = 0; i < DelanProduct.count(); i++) {
+    const p = new DelanProduct(i, rows);
+    const reps = Math.max(3, Math.round(1e8 / p.flops()));
+    p.run(reps); // V8's optimising tier first
+    let best = Infinity;
+    for (let r = 0; r < 5; r++) {
+      const t = performance.now();
+      p.run(reps);
+      best = Math.min(best, (performance.now() - t) / 1000 / reps);
+    }
+    products.push({ product: p.describe(), us: Math.round(best * 1e7) / 10, gflops: Math.round(p.flops() / best / 1e8) / 10 });
+    p.free();
+  }
+  delan_multiply_add_peak(1 << 22); // the optimising tier first
+  const t1 = performance.now();
+  const flops = delan_multiply_add_peak(1 << 24);
+  const peak = flops / ((performance.now() - t1) / 1000) / 1e9;
+  console.log(JSON.stringify({ benchmark: 'delan products (wasm, node ' + process.version + ', 1 thread)', kernels: delan_kernels(), rows, products, multiply_add_peak_gflops: Math.round(peak * 10) / 10 }, null, 1));
+  process.exit(0);
+}
 const steps = Number(process.argv[2] ?? 300);
 const evals = Number(process.argv[3] ?? 20000);
 const train = new DelanTrain(0);

@@ -148,3 +148,82 @@ impl EvalBench {
         acc
     }
 }
+
+/// One matrix product of a training step at its shape (`C (m × n) += A · B`, `A(i, p) = a[i·rsa +
+/// p·csa]`, `B` row-major with `rsb = n`), for timing the products one at a time
+/// (`lab-native bench --products`, `node tests/wasm-bench/delan.mjs --products`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ProductShape {
+    /// What the product is in the step.
+    pub what: &'static str,
+    /// Rows of `C`.
+    pub m: usize,
+    /// Columns of `C`.
+    pub n: usize,
+    /// Products summed per output.
+    pub k: usize,
+    /// Row stride of `A`.
+    pub rsa: usize,
+    /// Column stride of `A`.
+    pub csa: usize,
+}
+
+/// Rows of the three streams in one chunk of a shard (`3 × (2·32 + 1)`), the default of
+/// [`product_shapes`].
+pub const CHUNK_ROWS: usize = 195;
+
+/// The paper-sized network's products for `rows` rows of the three streams: the forward products of
+/// both layers, the heads' and second layer's weight gradients and input adjoints, the first
+/// layer's weight gradient (the heads' forward product, `gemm_nt`, is not among them).
+pub fn product_shapes(rows: usize) -> [ProductShape; 7] {
+    let s = |what, m, n, k, rsa, csa| ProductShape { what, m, n, k, rsa, csa };
+    [
+        s("forward layer 1 (k = 4)", rows, 64, 4, 4, 1),
+        s("forward layer 2", rows, 64, 64, 64, 1),
+        s("backward head weights (m = 4)", 4, 64, rows, 1, 4),
+        s("backward head input adjoint (k = 4)", rows, 64, 4, 4, 1),
+        s("backward layer 2 weights", 64, 64, rows, 1, 64),
+        s("backward layer 2 input adjoint", rows, 64, 64, 64, 1),
+        s("backward layer 1 weights (m = 4)", 4, 64, rows, 1, 4),
+    ]
+}
+
+/// Buffers for timing one [`ProductShape`] (`f32`, accumulating into `C` as the weight gradients do).
+#[derive(Clone, Debug)]
+pub struct ProductBench {
+    shape: ProductShape,
+    a: Vec<f32>,
+    b: Vec<f32>,
+    c: Vec<f32>,
+}
+
+impl ProductBench {
+    /// Buffers of the shape's sizes (constant values: the timing does not depend on them).
+    pub fn new(shape: ProductShape) -> Self {
+        let ProductShape { m, n, k, rsa, csa, .. } = shape;
+        let a = alloc::vec![0.5f32; (m.max(1) - 1) * rsa + (k.max(1) - 1) * csa + 1];
+        let b = alloc::vec![0.25f32; k * n];
+        let c = alloc::vec![0.0f32; m * n];
+        Self { shape, a, b, c }
+    }
+
+    /// `m × n × k`.
+    pub fn shape_text(&self) -> alloc::string::String {
+        alloc::format!("{} × {} × {}", self.shape.m, self.shape.n, self.shape.k)
+    }
+
+    /// Floating-point operations of one product (a multiply-add counts two).
+    pub fn flops(&self) -> f64 {
+        2.0 * (self.shape.m * self.shape.n * self.shape.k) as f64
+    }
+
+    /// Run the product `reps` times on `isa`; returns a checksum (so the work cannot be optimised
+    /// away).
+    pub fn run(&mut self, isa: super::kernels::Isa, reps: usize) -> f32 {
+        let ProductShape { m, n, k, rsa, csa, .. } = self.shape;
+        for _ in 0..reps {
+            super::kernels::gemm(isa, m, n, k, &self.a, rsa, csa, &self.b, n, &mut self.c, n, true);
+        }
+        self.c[0]
+    }
+}

@@ -3,7 +3,7 @@
 
 use crate::error::{CliError, CliResult};
 use crate::threads::Threads;
-use lab_core::delan::bench::{EvalBench, TrainBench};
+use lab_core::delan::bench::{product_shapes, EvalBench, ProductBench, ProductShape, TrainBench};
 use lab_core::delan::kernels::{self, Isa};
 use std::time::Instant;
 
@@ -68,32 +68,18 @@ fn time_products(isa: Isa, rows: usize, json: bool) -> CliResult {
     if rows == 0 {
         return Err(CliError::Usage("--products: ROWS must be positive".into()));
     }
-    // (what, m, n, k, rsa, csa, rsb): `C (m × n) = A · B`, A(i, p) = a[i·rsa + p·csa].
-    let shapes = [
-        ("forward layer 1 (k = 4)", rows, 64, 4, 4, 1, 64),
-        ("forward layer 2", rows, 64, 64, 64, 1, 64),
-        ("backward head weights (m = 4)", 4, 64, rows, 1, 4, 64),
-        ("backward head input adjoint (k = 4)", rows, 64, 4, 4, 1, 64),
-        ("backward layer 2 weights", 64, 64, rows, 1, 64, 64),
-        ("backward layer 2 input adjoint", rows, 64, 64, 64, 1, 64),
-        ("backward layer 1 weights (m = 4)", 4, 64, rows, 1, 4, 64),
-    ];
     let mut out = Vec::new();
-    for (what, m, n, k, rsa, csa, rsb) in shapes {
-        let a = vec![0.5f32; (m - 1) * rsa + (k - 1) * csa + 1];
-        let b = vec![0.25f32; (k - 1) * rsb + n];
-        let mut c = vec![0.0f32; m * n];
+    for shape in product_shapes(rows) {
+        let ProductShape { what, m, n, k, .. } = shape;
+        let mut p = ProductBench::new(shape);
         let reps = ((2e8 / (m * n * k) as f64) as usize).max(3);
         let mut best = f64::MAX;
         for _ in 0..5 {
             let t = Instant::now();
-            for _ in 0..reps {
-                kernels::gemm(isa, m, n, k, &a, rsa, csa, &b, rsb, &mut c, n, true);
-            }
+            std::hint::black_box(p.run(isa, reps));
             best = best.min(t.elapsed().as_secs_f64() / reps as f64);
         }
-        std::hint::black_box(&c);
-        let gflops = 2.0 * (m * n * k) as f64 / best / 1e9;
+        let gflops = p.flops() / best / 1e9;
         if !json {
             println!("  {what:38} {m:>5} × {n:>3} × {k:>5}  {:>8.1} µs  {gflops:>6.1} GFLOP/s", best * 1e6);
         }

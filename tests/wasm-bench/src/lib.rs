@@ -74,6 +74,40 @@ impl DelanEval {
     }
 }
 
+/// One matrix product of a DeLaN training step at its shape (`lab_core::delan::bench::product_shapes`,
+/// the shapes `lab-native bench --products` times), for timing from Node (`node delan.mjs --products`).
+#[wasm_bindgen]
+pub struct DelanProduct(lab_core::delan::bench::ProductBench, &'static str);
+
+#[wasm_bindgen]
+impl DelanProduct {
+    /// Product `index` (0–6) of the step for `rows` rows of the three streams.
+    #[wasm_bindgen(constructor)]
+    pub fn new(index: u32, rows: u32) -> Result<DelanProduct, JsError> {
+        let shapes = lab_core::delan::bench::product_shapes(rows.max(1) as usize);
+        let shape = *shapes.get(index as usize).ok_or_else(|| {
+            JsError::new(&format!("product {index}: there are {} (0–{})", shapes.len(), shapes.len() - 1))
+        })?;
+        Ok(DelanProduct(lab_core::delan::bench::ProductBench::new(shape), shape.what))
+    }
+    /// How many products a step has.
+    pub fn count() -> u32 {
+        lab_core::delan::bench::product_shapes(1).len() as u32
+    }
+    /// What the product is in the step, and its shape (`m × n × k`).
+    pub fn describe(&self) -> String {
+        format!("{} ({})", self.1, self.0.shape_text())
+    }
+    /// Floating-point operations of one product.
+    pub fn flops(&self) -> f64 {
+        self.0.flops()
+    }
+    /// Run the product `reps` times; returns a checksum.
+    pub fn run(&mut self, reps: u32) -> f32 {
+        self.0.run(lab_core::delan::kernels::best(), reps as usize)
+    }
+}
+
 /// The instruction set the DeLaN kernels use in this build (`simd128` or `scalar`).
 #[wasm_bindgen]
 pub fn delan_kernels() -> String {

@@ -543,6 +543,21 @@ pub(crate) unsafe fn gemm<V: Lanes, const MR: usize, const NR: usize>(
                     j += NR * V::W;
                 }
             }
+            // The same with strips of two vectors where `NR` of them do not fit (wasm: `NR = 4`,
+            // sixteen registers): the general strip re-loads `B` for every pair of rows, and the
+            // first layer's and the heads' four-term products ran at half the speed of the others.
+            if m > 4 && kc <= 4 && kc * NR + NR >= V::REGS && NR > 2 && kc * 2 + 2 < V::REGS {
+                while j + 2 * V::W <= n {
+                    let (bj, cj) = (bp.add(j), c.add(j));
+                    match kc {
+                        1 => strip_short::<V, 2, 1>(m, ap, rsa, csa, bj, rsb, cj, rsc, acc),
+                        2 => strip_short::<V, 2, 2>(m, ap, rsa, csa, bj, rsb, cj, rsc, acc),
+                        3 => strip_short::<V, 2, 3>(m, ap, rsa, csa, bj, rsb, cj, rsc, acc),
+                        _ => strip_short::<V, 2, 4>(m, ap, rsa, csa, bj, rsb, cj, rsc, acc),
+                    }
+                    j += 2 * V::W;
+                }
+            }
             while j + NR * V::W <= n {
                 strip::<V, MR, NR>(m, kc, ap, rsa, csa, bp.add(j), rsb, c.add(j), rsc, acc);
                 j += NR * V::W;
