@@ -166,6 +166,8 @@ pub struct ProductShape {
     pub rsa: usize,
     /// Column stride of `A`.
     pub csa: usize,
+    /// `C = A · Bᵀ` with `B` `n × k` row-major (`gemm_nt`, the heads' forward product) instead.
+    pub nt: bool,
 }
 
 /// Rows of the three streams in one chunk of a shard (`3 × (2·32 + 1)`), the default of
@@ -173,13 +175,14 @@ pub struct ProductShape {
 pub const CHUNK_ROWS: usize = 195;
 
 /// The paper-sized network's products for `rows` rows of the three streams: the forward products of
-/// both layers, the heads' and second layer's weight gradients and input adjoints, the first
-/// layer's weight gradient (the heads' forward product, `gemm_nt`, is not among them).
-pub fn product_shapes(rows: usize) -> [ProductShape; 7] {
-    let s = |what, m, n, k, rsa, csa| ProductShape { what, m, n, k, rsa, csa };
+/// both layers and of the heads (`gemm_nt`), the heads' and second layer's weight gradients and
+/// input adjoints, the first layer's weight gradient.
+pub fn product_shapes(rows: usize) -> [ProductShape; 8] {
+    let s = |what, m, n, k, rsa, csa| ProductShape { what, m, n, k, rsa, csa, nt: false };
     [
         s("forward layer 1 (k = 4)", rows, 64, 4, 4, 1),
         s("forward layer 2", rows, 64, 64, 64, 1),
+        ProductShape { what: "forward heads (n = 4, gemm_nt)", m: rows, n: 4, k: 64, rsa: 64, csa: 1, nt: true },
         s("backward head weights (m = 4)", 4, 64, rows, 1, 4),
         s("backward head input adjoint (k = 4)", rows, 64, 4, 4, 1),
         s("backward layer 2 weights", 64, 64, rows, 1, 64),
@@ -220,9 +223,13 @@ impl ProductBench {
     /// Run the product `reps` times on `isa`; returns a checksum (so the work cannot be optimised
     /// away).
     pub fn run(&mut self, isa: super::kernels::Isa, reps: usize) -> f32 {
-        let ProductShape { m, n, k, rsa, csa, .. } = self.shape;
+        let ProductShape { m, n, k, rsa, csa, nt, .. } = self.shape;
         for _ in 0..reps {
-            super::kernels::gemm(isa, m, n, k, &self.a, rsa, csa, &self.b, n, &mut self.c, n, true);
+            if nt {
+                super::kernels::gemm_nt(isa, m, n, k, &self.a, rsa, &self.b, k, &mut self.c, n, 1, true);
+            } else {
+                super::kernels::gemm(isa, m, n, k, &self.a, rsa, csa, &self.b, n, &mut self.c, n, true);
+            }
         }
         self.c[0]
     }

@@ -37,6 +37,16 @@ pub(crate) trait Lanes: Copy {
         // SAFETY: forwarded from the caller.
         core::array::from_fn(|r| unsafe { Self::hsum(acc[r]) })
     }
+    /// Whether [`gemm_nt`] takes two rows of four outputs at once (eight accumulators, four vectors of
+    /// `B` and two of `A` live: for instruction sets with 16 registers, where [`NT_4X4`](Self::NT_4X4)
+    /// does not fit).
+    const NT_2X4: bool = false;
+    /// `[hsum(acc[0]), …, hsum(acc[3])]` with the same bits (one transposing tree instead of four).
+    #[inline(always)]
+    unsafe fn hsum_4(acc: &[Self; 4]) -> [Self::E; 4] {
+        // SAFETY: forwarded from the caller.
+        core::array::from_fn(|r| unsafe { Self::hsum(acc[r]) })
+    }
     /// `a · b` (rounded once).
     unsafe fn mul(a: Self, b: Self) -> Self;
     /// `a − b`.
@@ -633,6 +643,35 @@ pub(crate) unsafe fn gemm_nt<V: Lanes>(
                     *cq = if accumulate { *cq + v } else { v };
                 }
                 i0 += 4;
+            }
+        }
+        // The same for two rows at a time where sixteen accumulators do not fit (AVX2): eight sums,
+        // the loads of `B` shared by two rows, each row's four reduced in one tree.
+        if V::NT_2X4 && !V::NT_4X4 && n == 4 && kv == k {
+            let bj = [b, b.add(ldb), b.add(2 * ldb), b.add(3 * ldb)];
+            while i0 + 2 <= m {
+                let mut s = [[V::zero(); 4]; 2];
+                let (a0, a1) = (a.add(i0 * lda), a.add((i0 + 1) * lda));
+                let mut p = 0;
+                while p < k {
+                    let bv =
+                        [V::load(bj[0].add(p)), V::load(bj[1].add(p)), V::load(bj[2].add(p)), V::load(bj[3].add(p))];
+                    let av = [V::load(a0.add(p)), V::load(a1.add(p))];
+                    for r in 0..2 {
+                        for j in 0..4 {
+                            s[r][j] = V::mul_add(av[r], bv[j], s[r][j]);
+                        }
+                    }
+                    p += V::W;
+                }
+                for (r, sr) in s.iter().enumerate() {
+                    let cp = c.add((i0 + r) * rsc);
+                    for (j, v) in V::hsum_4(sr).into_iter().enumerate() {
+                        let cq = cp.add(j * csc);
+                        *cq = if accumulate { *cq + v } else { v };
+                    }
+                }
+                i0 += 2;
             }
         }
         for i in i0..m {

@@ -68,6 +68,15 @@ impl Lanes for F32x4 {
         (f32x4_extract_lane::<0>(v) + f32x4_extract_lane::<1>(v))
             + (f32x4_extract_lane::<2>(v) + f32x4_extract_lane::<3>(v))
     }
+    const NT_2X4: bool = true;
+    #[inline(always)]
+    unsafe fn hsum_4(acc: &[Self; 4]) -> [f32; 4] {
+        // [`hsum`]'s order on four at once: lanes `0 + 1` and `2 + 3` of each, then those two sums.
+        let pair = |x: v128, y: v128| f32x4_add(u32x4_shuffle::<0, 2, 4, 6>(x, y), u32x4_shuffle::<1, 3, 5, 7>(x, y));
+        let (ab, cd) = (pair(acc[0].0, acc[1].0), pair(acc[2].0, acc[3].0));
+        let s = pair(ab, cd);
+        [f32x4_extract_lane::<0>(s), f32x4_extract_lane::<1>(s), f32x4_extract_lane::<2>(s), f32x4_extract_lane::<3>(s)]
+    }
 }
 
 impl Lanes for F64x2 {
@@ -124,5 +133,18 @@ impl Lanes for F64x2 {
     #[inline(always)]
     unsafe fn hsum(v: Self) -> f64 {
         f64x2_extract_lane::<0>(v.0) + f64x2_extract_lane::<1>(v.0)
+    }
+    const NT_2X4: bool = true;
+    #[inline(always)]
+    unsafe fn hsum_4(acc: &[Self; 4]) -> [f64; 4] {
+        // [`hsum`] on two at once: lane 0 of each plus lane 1 of each.
+        let pair = |x: v128, y: v128| f64x2_add(u64x2_shuffle::<0, 2>(x, y), u64x2_shuffle::<1, 3>(x, y));
+        let (ab, cd) = (pair(acc[0].0, acc[1].0), pair(acc[2].0, acc[3].0));
+        [
+            f64x2_extract_lane::<0>(ab),
+            f64x2_extract_lane::<1>(ab),
+            f64x2_extract_lane::<0>(cd),
+            f64x2_extract_lane::<1>(cd),
+        ]
     }
 }

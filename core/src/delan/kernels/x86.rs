@@ -14,7 +14,8 @@ macro_rules! x86_lanes {
      zero = $zero:ident, splat = $splat:ident, load = $load:ident, store = $store:ident,
      fma = $fma:ident, add = $add:ident, mul = $mul:ident, sub = $sub:ident, div = $div:ident,
      sqrt = $sqrt:ident, max = $max:ident, hsum = |$v:ident| $hsum:expr
-     $(, hsum_4x4 = |$acc:ident| $hsum16:expr)?) => {
+     $(, hsum_4x4 = |$acc:ident| $hsum16:expr)?
+     $(, hsum_4 = |$acc4:ident| $hsum4:expr)?) => {
         #[derive(Clone, Copy)]
         pub(crate) struct $name($reg);
         impl Lanes for $name {
@@ -66,6 +67,15 @@ macro_rules! x86_lanes {
                     unsafe { $hsum16 }
                 }
             )?
+            $(
+                const NT_2X4: bool = true;
+                #[inline(always)]
+                unsafe fn hsum_4(acc: &[Self; 4]) -> [$t; 4] {
+                    let $acc4: [$reg; 4] = [acc[0].0, acc[1].0, acc[2].0, acc[3].0];
+                    // SAFETY: the caller guarantees the feature.
+                    unsafe { $hsum4 }
+                }
+            )?
             #[inline(always)]
             unsafe fn mul(a: Self, b: Self) -> Self {
                 // SAFETY: the caller guarantees the feature.
@@ -112,11 +122,24 @@ x86_lanes!(
     div = _mm256_div_ps,
     sqrt = _mm256_sqrt_ps,
     max = _mm256_max_ps,
+    // Lanes `l` and `l + 4`, then `+ 2`, `+ 1` (the order `hsum_4` reproduces).
     hsum = |v| {
         let s = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
         let s = _mm_add_ps(s, _mm_movehl_ps(s, s));
         let s = _mm_add_ss(s, _mm_shuffle_ps::<1>(s, s));
         _mm_cvtss_f32(s)
+    },
+    // The same three steps on four at once: the 128-bit halves of pairs (distance 4), then lanes
+    // `0, 1` with `2, 3` of each half (distance 2), then lane pairs (1); lanes 0, 4, 1, 5 of the last
+    // hold the sums of `a[0]`, `a[1]`, `a[2]`, `a[3]`.
+    hsum_4 = |a| {
+        let ab = _mm256_add_ps(_mm256_permute2f128_ps::<0x20>(a[0], a[1]), _mm256_permute2f128_ps::<0x31>(a[0], a[1]));
+        let cd = _mm256_add_ps(_mm256_permute2f128_ps::<0x20>(a[2], a[3]), _mm256_permute2f128_ps::<0x31>(a[2], a[3]));
+        let t = _mm256_add_ps(_mm256_shuffle_ps::<0x44>(ab, cd), _mm256_shuffle_ps::<0xEE>(ab, cd));
+        let u = _mm256_add_ps(_mm256_shuffle_ps::<0x88>(t, t), _mm256_shuffle_ps::<0xDD>(t, t));
+        let mut out = [0.0_f32; 8];
+        _mm256_storeu_ps(out.as_mut_ptr(), u);
+        [out[0], out[4], out[1], out[5]]
     }
 );
 x86_lanes!(
