@@ -95,8 +95,13 @@ fn delan_cli_bench_prints_the_figures_as_json() {
     let out = run(bin().args(["bench", "--json", "--products", "12"]));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let products = v["products"].as_array().unwrap();
-    assert_eq!(products.len(), 7, "{v}");
+    assert_eq!(products.len(), 8, "{v}");
     assert!(products.iter().all(|p| p["gflops"].as_f64().unwrap() > 0.0), "{v}");
+    // They are every product of a step: their FLOPs for 12 rows (4 samples' three streams) are the
+    // roofline's numerator for 4 samples.
+    let flops: f64 =
+        products.iter().map(|p| 2.0 * ["m", "n", "k"].iter().map(|d| p[*d].as_f64().unwrap()).product::<f64>()).sum();
+    assert_eq!(flops, 4.0 * 81408.0, "{v}");
 }
 
 #[test]
