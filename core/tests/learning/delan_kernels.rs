@@ -326,6 +326,45 @@ fn check_adam<R: Real>(isa: Isa) {
     }
 }
 
+/// The portable softplus forward (the scalar kernels, and wasm's SIMD128 ones, which the compiler
+/// vectorises from it) takes its range split `e = e^−|x| > √2 − 1` by adding a selected constant or
+/// zero; it must give the bits of selecting between the two results, as it did before (the formula
+/// below, written with selects), for every `x`: the grid spans both signs, the split's boundary and
+/// `e` near 1.
+fn check_softplus_split_bits<R: Real>(isa: Isa) {
+    let mut xs: Vec<f64> = (0..40_000).map(|i| -30.0 + 60.0 * i as f64 / 39_999.0).collect();
+    let edge = -(core::f64::consts::SQRT_2 - 1.0).ln();
+    xs.extend((0..4_000).map(|i| edge + 1e-4 * (i as f64 / 1_999.5 - 1.0)));
+    xs.extend((0..4_000).map(|i| -edge + 1e-4 * (i as f64 / 1_999.5 - 1.0)));
+    xs.extend((0..4_000).map(|i| 1e-6 * (i as f64 / 1_999.5 - 1.0)));
+    xs.extend([0.0, -0.0, 1e-30, -1e-30, 90.0, -90.0, 200.0, -200.0]);
+    let w = 64;
+    let rows = xs.len().div_ceil(w);
+    let mut pre: Vec<R> = xs.iter().map(|&x| R::from_f64(x)).collect();
+    pre.resize(rows * w, R::ZERO);
+    let bias = vec![R::ZERO; w];
+    let (mut h, mut d1) = (vec![R::ZERO; rows * w], vec![R::ZERO; rows * w]);
+    kernels::act_forward(isa, Activation::Softplus, rows, w, &pre, &bias, &mut h, &mut d1, &mut [], &[], &mut []);
+    let c = |v: f64| R::from_f64(v);
+    for (i, &x) in pre.iter().enumerate() {
+        let x = x + R::ZERO;
+        let e = R::exp_nonpos(-x.abs());
+        let big = e > c(core::f64::consts::SQRT_2 - 1.0);
+        let num = if big { e - R::ONE } else { e };
+        let den = if big { e + c(3.0) } else { e + c(2.0) };
+        let a = R::ONE + e;
+        let inv = R::ONE / (a * den);
+        let r = den * inv;
+        let l = R::atanh2_small(num * a * inv);
+        let l = if big { l + c(core::f64::consts::LN_2) } else { l };
+        let s0 = x.max(R::ZERO) + l;
+        let s1 = if x >= R::ZERO { r } else { e * r };
+        let what = format!("{} {} softplus at x = {:e}", isa.name(), R::NAME, x.to_f64());
+        assert_eq!(h[i].to_f64().to_bits(), s0.to_f64().to_bits(), "{what}: σ");
+        assert_eq!(d1[i].to_f64().to_bits(), s1.to_f64().to_bits(), "{what}: σ'");
+    }
+}
+
 lab_testkit::lab_test! {
     fn delan_kernels_adam_gives_the_scalar_formulas_bits_on_every_isa() {
         for isa in Isa::available() {
@@ -348,6 +387,14 @@ lab_testkit::lab_test! {
             check_gemm_rows_alone::<f64>(isa);
             check_gemm_nt_heads::<f32>(isa, 2e-6);
             check_gemm_nt_heads::<f64>(isa, 1e-14);
+        }
+    }
+
+    fn regression_softplus_range_split_by_added_constants_gives_the_selects_bits() {
+        // The instruction sets that run the portable forward (x86's f32 one has its own formula).
+        for isa in Isa::available().into_iter().filter(|i| matches!(i, Isa::Scalar | Isa::Simd128)) {
+            check_softplus_split_bits::<f32>(isa);
+            check_softplus_split_bits::<f64>(isa);
         }
     }
 

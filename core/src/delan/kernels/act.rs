@@ -20,15 +20,20 @@ pub(crate) fn softplus3<T: Lanewise>(x: T) -> (T, T, T) {
 #[inline(always)]
 fn softplus3_given_exp<T: Lanewise>(x: T, e: T) -> (T, T, T) {
     let one = T::lw_lit(1.0);
+    let zero = T::lw_lit(0.0);
     let big = e.lw_gt(T::lw_lit(core::f64::consts::SQRT_2 - 1.0));
-    let num = T::lw_select(big, e - one, e);
-    let den = T::lw_select(big, e + T::lw_lit(3.0), e + T::lw_lit(2.0));
+    // The range split as additions of a selected constant or zero (a select with zero is one `and`
+    // where a vector select of two values costs three instructions in V8's SIMD128 code), with the
+    // bits of selecting between the two results: `e + (−1)` is `e − 1`, `e + 0` is `e` (`e > 0`),
+    // `(e + 2) + 1` is `e + 3` (for `e ∈ (0, 1]` both sums lie in `[2, 4]`, where adding 1 is
+    // exact), and `l + 0` is `l` (`l > 0` where it is not shifted).
+    let num = e + T::lw_select(big, T::lw_lit(-1.0), zero);
+    let den = (e + T::lw_lit(2.0)) + T::lw_select(big, one, zero);
     let a = one + e;
     let inv = one / (a * den);
     let r = den * inv;
     let l = (num * a * inv).lw_atanh2_small();
-    let l = T::lw_select(big, l + T::lw_lit(core::f64::consts::LN_2), l);
-    let zero = T::lw_lit(0.0);
+    let l = l + T::lw_select(big, T::lw_lit(core::f64::consts::LN_2), zero);
     let s0 = x.lw_max(zero) + l;
     let s1 = T::lw_select(x.lw_ge(zero), r, e * r);
     // σ'' = σ'(1 − σ') = e^−|x| / (1 + e^−|x|)² for either sign of x.
