@@ -170,11 +170,8 @@ pub struct ProductShape {
     pub nt: bool,
 }
 
-/// Rows of the three streams in one chunk of a shard (`3 × (2·32 + 1)`), the default of
-/// [`product_shapes`].
-pub const CHUNK_ROWS: usize = 195;
-
-/// The paper-sized network's products for `rows` rows of the three streams: the forward products of
+/// The paper-sized network's products for `rows` rows of the three streams (one chunk of a shard has
+/// `3 × (2·32 + 1) = 195`, the harnesses' default): the forward products of
 /// both layers and of the heads (`gemm_nt`), the heads' and second layer's weight gradients and
 /// input adjoints, the first layer's weight gradient.
 pub fn product_shapes(rows: usize) -> [ProductShape; 8] {
