@@ -207,9 +207,9 @@ impl ProductBench {
         Self { shape, a, b, c }
     }
 
-    /// `m × n × k`.
-    pub fn shape_text(&self) -> alloc::string::String {
-        alloc::format!("{} × {} × {}", self.shape.m, self.shape.n, self.shape.k)
+    /// The product timed.
+    pub fn shape(&self) -> ProductShape {
+        self.shape
     }
 
     /// Floating-point operations of one product (a multiply-add counts two).

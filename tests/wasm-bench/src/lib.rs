@@ -77,18 +77,19 @@ impl DelanEval {
 /// One matrix product of a DeLaN training step at its shape (`lab_core::delan::bench::product_shapes`,
 /// the shapes `lab-native bench --products` times), for timing from Node (`node delan.mjs --products`).
 #[wasm_bindgen]
-pub struct DelanProduct(lab_core::delan::bench::ProductBench, &'static str);
+pub struct DelanProduct(lab_core::delan::bench::ProductBench);
 
 #[wasm_bindgen]
 impl DelanProduct {
-    /// Product `index` (0–6) of the step for `rows` rows of the three streams.
+    /// Product `index` (from 0, [`count`](Self::count) of them) of the step for `rows` rows of the three
+    /// streams.
     #[wasm_bindgen(constructor)]
     pub fn new(index: u32, rows: u32) -> Result<DelanProduct, JsError> {
         let shapes = lab_core::delan::bench::product_shapes(rows.max(1) as usize);
         let shape = *shapes.get(index as usize).ok_or_else(|| {
             JsError::new(&format!("product {index}: there are {} (0–{})", shapes.len(), shapes.len() - 1))
         })?;
-        Ok(DelanProduct(lab_core::delan::bench::ProductBench::new(shape), shape.what))
+        Ok(DelanProduct(lab_core::delan::bench::ProductBench::new(shape)))
     }
     /// How many products a step has.
     pub fn count() -> u32 {
@@ -96,7 +97,8 @@ impl DelanProduct {
     }
     /// What the product is in the step, and its shape (`m × n × k`).
     pub fn describe(&self) -> String {
-        format!("{} ({})", self.1, self.0.shape_text())
+        let s = self.0.shape();
+        format!("{} ({} × {} × {})", s.what, s.m, s.n, s.k)
     }
     /// Floating-point operations of one product.
     pub fn flops(&self) -> f64 {

@@ -458,8 +458,9 @@ unsafe fn strip<V: Lanes, const MR: usize, const NR: usize>(
         }
         // The rows left over (fewer than `MR`) in as few blocks as fit the registers: a block of one
         // row has only `NR` chains of dependent multiply-adds (on AVX2 two, a quarter of the peak),
-        // so four rows are one broadcasts-first block (64 = 10 · 6 + 4: the layers' weight
-        // gradients) and two rows one block, not three and one or one and one. Same sums, same order.
+        // so four rows are one broadcasts-first block (the first layer's and the heads' weight
+        // gradients, `m = 4`, on sixteen registers; 64 = 10 · 6 + 4, the second layer's) and two rows
+        // one block, not three and one or one and one. Same sums, same order.
         if MR > 4 && i + 4 == m && 4 * NR + 4 < V::REGS {
             block::<V, 4, NR, true>(kc, a.add(i * rsa), rsa, csa, b, rsb, c.add(i * rsc), rsc, accumulate);
             i += 4;
@@ -527,17 +528,6 @@ pub(crate) unsafe fn gemm<V: Lanes, const MR: usize, const NR: usize>(
                 while j + 4 * V::W <= n {
                     strip_few::<V, 4>(m, kc, ap, rsa, csa, bp.add(j), rsb, c.add(j), rsc, acc);
                     j += 4 * V::W;
-                }
-            }
-            // Four rows with 16 registers (the weight gradients of the first layer and of the heads,
-            // `4 × 64` sums over all rows): `4 × 2` tiles — eight chains, four broadcasts and a vector
-            // of `B` — where [`strip`] would cut the four rows into three and one, and the one row's
-            // two chains of dependent multiply-adds ran at a quarter of the peak (the two products
-            // at ≈ 52 % of the AVX2 peak before, BENCHMARKS.md, sixth stop). Same sums, same order.
-            if m == 4 && V::REGS < 32 {
-                while j + 2 * V::W <= n {
-                    strip_few::<V, 2>(m, kc, ap, rsa, csa, bp.add(j), rsb, c.add(j), rsc, acc);
-                    j += 2 * V::W;
                 }
             }
             // A short sum over many rows: `B`'s `kc × NR` vectors held in registers.
@@ -645,7 +635,7 @@ pub(crate) unsafe fn gemm_nt<V: Lanes>(
                 i0 += 4;
             }
         }
-        // The same for two rows at a time where sixteen accumulators do not fit (AVX2): eight sums,
+        // The same for two rows at a time where sixteen accumulators do not fit (AVX2, wasm): eight sums,
         // the loads of `B` shared by two rows, each row's four reduced in one tree.
         if V::NT_2X4 && !V::NT_4X4 && n == 4 && kv == k {
             let bj = [b, b.add(ldb), b.add(2 * ldb), b.add(3 * ldb)];
