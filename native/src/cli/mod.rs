@@ -81,6 +81,9 @@ enum Command {
 pub fn run() -> CliResult {
     let cli = Cli::parse();
     let Some(command) = cli.command else { return rig::run(cli.rig) };
+    if !drives_a_link(&command) {
+        die_quietly_on_a_closed_pipe();
+    }
     match command {
         Command::Params(a) => params::run(a),
         Command::Simulate(a) => simulate::run(a),
@@ -98,5 +101,24 @@ pub fn run() -> CliResult {
         Command::Eval(a) => eval::run(a),
         Command::Learn(a) => learn::run(a),
         Command::Table1(a) => table1::run(a),
+    }
+}
+
+/// Whether `command` opens a bridge link (or serves one): those keep Rust's handling of a closed
+/// output pipe (`SIGPIPE` ignored: the write fails and `println!` panics, which the link's panic hook
+/// turns into the safe stop; a signal would end the process before the hook or the drop guard could
+/// send 0 V).
+fn drives_a_link(command: &Command) -> bool {
+    matches!(command, Command::Emulate(_) | Command::Probe(_) | Command::Record(_) | Command::BenchRig(_))
+}
+
+/// Let `SIGPIPE` end the process, as it does any Unix tool whose reader went away (`lab-native bench
+/// --json | head`): no panic message about a broken pipe, the shell sees the signal.
+fn die_quietly_on_a_closed_pipe() {
+    #[cfg(unix)]
+    // SAFETY: `signal` with `SIG_DFL` only resets this signal's disposition; no handler runs, and no
+    // other thread exists yet.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }

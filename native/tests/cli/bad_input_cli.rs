@@ -169,3 +169,23 @@ fn regression_threads_are_bounded() {
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("1..=64"), "{err}");
 }
+
+/// `lab-native params … | head` (or any reader that leaves early) ended in a panic, "failed printing
+/// to stdout: Broken pipe", exit status 101. A command that drives no link now ends as Unix tools do,
+/// by `SIGPIPE`, silently. The reading end is closed before the process starts, so its first write
+/// always meets a closed pipe.
+#[cfg(unix)]
+#[test]
+fn regression_a_closed_output_pipe_ends_quietly_not_with_a_panic() {
+    use std::os::fd::{FromRawFd, OwnedFd};
+    use std::os::unix::process::ExitStatusExt;
+    let mut fds = [0; 2];
+    // SAFETY: `pipe` fills two new descriptors, which the `OwnedFd`s below then own.
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0, "pipe");
+    let (read, write) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+    drop(read);
+    let out = bin().args(["params", "--system", "furuta"]).stdout(write).output().expect("runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "a panic on the closed pipe:\n{err}");
+    assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "ended by SIGPIPE ({:?}); stderr:\n{err}", out.status);
+}
