@@ -1,10 +1,10 @@
 // Times the DeLaN workload in wasm: node delan.mjs [steps] [evals]
 // (the same code `lab-native bench --json` times natively; one thread).
 // node delan.mjs --products [rows]: each matrix product of a step alone (as `lab-native bench
-// --products`; best of five, default one chunk's 195 rows), one JSON object.
+// --products`; best of five, default one chunk's 195 rows) and the activation forward pass, one JSON object.
 import { createRequire } from 'node:module';
 const require = createRequire(import.meta.url);
-const { DelanTrain, DelanEval, DelanProduct, delan_kernels, delan_multiply_add_peak } = require(process.env.LAB_WASM_BENCH_PKG || './pkg/lab_wasm_bench.js');
+const { DelanTrain, DelanEval, DelanProduct, DelanActivation, delan_kernels, delan_multiply_add_peak } = require(process.env.LAB_WASM_BENCH_PKG || './pkg/lab_wasm_bench.js');
 if (process.argv[2] === '--products') {
   const rows = Number(process.argv[3] ?? 195);
   const products = [];
@@ -21,11 +21,22 @@ if (process.argv[2] === '--products') {
     products.push({ product: p.describe(), us: Math.round(best * 1e7) / 10, gflops: Math.round(p.flops() / best / 1e8) / 10 });
     p.free();
   }
+  const act = new DelanActivation(rows);
+  const actReps = Math.max(3, Math.round(3e6 / act.elements()));
+  act.run(actReps);
+  let actBest = Infinity;
+  for (let r = 0; r < 5; r++) {
+    const t = performance.now();
+    act.run(actReps);
+    actBest = Math.min(actBest, (performance.now() - t) / 1000 / actReps);
+  }
+  const activation_forward = { us: Math.round(actBest * 1e7) / 10, ns_per_element: Math.round(actBest * 1e12 / act.elements()) / 1000 };
+  act.free();
   delan_multiply_add_peak(1 << 22); // the optimising tier first
   const t1 = performance.now();
   const flops = delan_multiply_add_peak(1 << 24);
   const peak = flops / ((performance.now() - t1) / 1000) / 1e9;
-  console.log(JSON.stringify({ benchmark: 'delan products (wasm, node ' + process.version + ', 1 thread)', kernels: delan_kernels(), rows, products, multiply_add_peak_gflops: Math.round(peak * 10) / 10 }, null, 1));
+  console.log(JSON.stringify({ benchmark: 'delan products (wasm, node ' + process.version + ', 1 thread)', kernels: delan_kernels(), rows, products, activation_forward, multiply_add_peak_gflops: Math.round(peak * 10) / 10 }, null, 1));
   process.exit(0);
 }
 const steps = Number(process.argv[2] ?? 300);

@@ -231,3 +231,61 @@ impl ProductBench {
         self.c[0]
     }
 }
+
+/// Buffers for timing the paper-sized network's activation forward pass alone (`f32` softplus over
+/// `rows × 64` values with the step's two tangent streams: `lab-native bench --products`,
+/// `node tests/wasm-bench/delan.mjs --products`), the largest part of a step that is not a product.
+#[derive(Clone, Debug)]
+pub struct ActivationBench {
+    rows: usize,
+    pre: Vec<f32>,
+    bias: Vec<f32>,
+    u: Vec<f32>,
+    h: Vec<f32>,
+    d1: Vec<f32>,
+    t: Vec<f32>,
+}
+
+impl ActivationBench {
+    /// Width of the layers timed.
+    pub const WIDTH: usize = 64;
+    /// Tangent streams (the systems' two degrees of freedom).
+    pub const TANGENTS: usize = 2;
+
+    /// Buffers for `rows` rows: pre-activations spread over `[−6, 6]` (both branches of the
+    /// softplus, deterministic), tangents in `[0, 1)`.
+    pub fn new(rows: usize) -> Self {
+        let n = rows * Self::WIDTH;
+        let pre = (0..n).map(|i| (i * 7919 % 1201) as f32 / 100.0 - 6.0).collect();
+        let bias = (0..Self::WIDTH).map(|j| j as f32 / Self::WIDTH as f32 - 0.5).collect();
+        let u = (0..Self::TANGENTS * n).map(|i| (i * 104_729 % 997) as f32 / 997.0).collect();
+        let (h, d1, t) = (alloc::vec![0.0; n], alloc::vec![0.0; n], alloc::vec![0.0; Self::TANGENTS * n]);
+        Self { rows, pre, bias, u, h, d1, t }
+    }
+
+    /// Activations per pass (`rows × 64`; each with its two tangent products).
+    pub fn elements(&self) -> usize {
+        self.rows * Self::WIDTH
+    }
+
+    /// Run the pass `reps` times on `isa`; returns a checksum (so the work cannot be optimised away).
+    pub fn run(&mut self, isa: super::kernels::Isa, reps: usize) -> f32 {
+        let act = super::config::Activation::Softplus;
+        for _ in 0..reps {
+            super::kernels::act_forward(
+                isa,
+                act,
+                self.rows,
+                Self::WIDTH,
+                &self.pre,
+                &self.bias,
+                &mut self.h,
+                &mut self.d1,
+                &mut [],
+                &self.u,
+                &mut self.t,
+            );
+        }
+        self.h[0] + self.d1[1] + self.t[2]
+    }
+}

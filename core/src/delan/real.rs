@@ -111,6 +111,15 @@ pub trait Real:
     /// ulp; results below the smallest normal number are flushed to `e^(−87)` / `e^(−708)` territory,
     /// i.e. `y` is clamped there).
     fn exp_nonpos(y: Self) -> Self;
+    /// The range reduction of [`exp_nonpos`](Self::exp_nonpos) of `−a` for `a ≥ 0` (or NaN), without
+    /// the negation: `(g, k)` with `−a = n ln 2 − g` (`g` the negated reduced argument) and `k` the
+    /// float whose low mantissa bits hold the integer `n` — so that a pass can store the pair and
+    /// finish later with [`exp_neg_finish`](Self::exp_neg_finish).
+    fn exp_neg_reduce(a: Self) -> (Self, Self);
+    /// `e^−a` from [`exp_neg_reduce`](Self::exp_neg_reduce)'s pair, with the bits of
+    /// `exp_nonpos(−a)`: IEEE rounding is symmetric in sign, so each step is the negation of
+    /// `exp_nonpos`'s (`z·even − g·odd` is its `f·odd + z·even` for `g = −f`).
+    fn exp_neg_finish(g: Self, k: Self) -> Self;
     /// `e^y − 1` for `y ≤ 0`, accurate near 0 (vectorisable).
     fn expm1_nonpos(y: Self) -> Self;
     /// `2 atanh(s) = ln((1 + s) / (1 − s))` for `|s| ≤ 0.1716` (`3 − 2√2`), by its odd series
@@ -201,6 +210,28 @@ impl Real for f64 {
     }
 
     #[inline(always)]
+    fn exp_neg_reduce(a: Self) -> (Self, Self) {
+        // `exp_nonpos(−a)`'s steps negated: `min(a, 708.0)` is `−max(−a, −708.0)` (a NaN clamps
+        // too), `M − a log₂e` is its `M + y log₂e`, `(a + n ln2_hi) + n ln2_lo` its
+        // `−((y − n ln2_hi) − n ln2_lo)`.
+        const MAGIC: f64 = 6_755_399_441_055_744.0;
+        let a = if a < 708.0 { a } else { 708.0 };
+        let k = MAGIC - a * core::f64::consts::LOG2_E;
+        let n = k - MAGIC;
+        ((a + n * LN2_HI_64) + n * LN2_LO_64, k)
+    }
+
+    #[inline(always)]
+    fn exp_neg_finish(g: Self, k: Self) -> Self {
+        const MAGIC: f64 = 6_755_399_441_055_744.0;
+        let z = g * g;
+        let (odd, even) = exp_poly_parts_64(z);
+        let p = z * even - g * odd;
+        let bits = k.to_bits().wrapping_sub(MAGIC.to_bits()).wrapping_add(1023) << 52;
+        (p + 1.0) * f64::from_bits(bits)
+    }
+
+    #[inline(always)]
     fn expm1_nonpos(y: Self) -> Self {
         const MAGIC: f64 = 6_755_399_441_055_744.0;
         let y = if y > -708.0 { y } else { -708.0 };
@@ -238,6 +269,13 @@ const LN2_LO_32: f32 = 1.428_606_8e-6;
 #[inline(always)]
 fn exp_poly_64(f: f64) -> f64 {
     let z = f * f;
+    let (odd, even) = exp_poly_parts_64(z);
+    f * odd + z * even
+}
+
+/// The two chains of [`exp_poly_64`] from `z = f²`: `(odd, even)` with `e^f − 1 = f·odd + z·even`.
+#[inline(always)]
+fn exp_poly_parts_64(z: f64) -> (f64, f64) {
     // odd: f (1 + z/3! + z²/5! + … + z⁶/13!), even: z (1/2! + z/4! + … + z⁵/12!)
     let odd = 1.0
         + z * (1.0 / 6.0
@@ -247,16 +285,23 @@ fn exp_poly_64(f: f64) -> f64 {
     let even = 0.5
         + z * (1.0 / 24.0
             + z * (1.0 / 720.0 + z * (1.0 / 40_320.0 + z * (1.0 / 3_628_800.0 + z * (1.0 / 479_001_600.0)))));
-    f * odd + z * even
+    (odd, even)
 }
 
 /// `e^f − 1` on `|f| ≤ ln2 / 2` (Taylor to degree 7; truncation below 1e-8).
 #[inline(always)]
 fn exp_poly_32(f: f32) -> f32 {
     let z = f * f;
+    let (odd, even) = exp_poly_parts_32(z);
+    f * odd + z * even
+}
+
+/// The two chains of [`exp_poly_32`] from `z = f²`: `(odd, even)` with `e^f − 1 = f·odd + z·even`.
+#[inline(always)]
+fn exp_poly_parts_32(z: f32) -> (f32, f32) {
     let odd = 1.0 + z * (1.0 / 6.0 + z * (1.0 / 120.0 + z * (1.0 / 5_040.0)));
     let even = 0.5 + z * (1.0 / 24.0 + z * (1.0 / 720.0));
-    f * odd + z * even
+    (odd, even)
 }
 
 impl Real for f32 {
@@ -294,6 +339,28 @@ impl Real for f32 {
         let n = k - MAGIC;
         let f = (y - n * LN2_HI_32) - n * LN2_LO_32;
         let p = exp_poly_32(f);
+        let bits = k.to_bits().wrapping_sub(MAGIC.to_bits()).wrapping_add(127) << 23;
+        (p + 1.0) * f32::from_bits(bits)
+    }
+
+    #[inline(always)]
+    fn exp_neg_reduce(a: Self) -> (Self, Self) {
+        // `exp_nonpos(−a)`'s steps negated: `min(a, 87.0)` is `−max(−a, −87.0)` (a NaN clamps
+        // too), `M − a log₂e` is its `M + y log₂e`, `(a + n ln2_hi) + n ln2_lo` its
+        // `−((y − n ln2_hi) − n ln2_lo)`.
+        const MAGIC: f32 = 12_582_912.0;
+        let a = if a < 87.0 { a } else { 87.0 };
+        let k = MAGIC - a * core::f32::consts::LOG2_E;
+        let n = k - MAGIC;
+        ((a + n * LN2_HI_32) + n * LN2_LO_32, k)
+    }
+
+    #[inline(always)]
+    fn exp_neg_finish(g: Self, k: Self) -> Self {
+        const MAGIC: f32 = 12_582_912.0;
+        let z = g * g;
+        let (odd, even) = exp_poly_parts_32(z);
+        let p = z * even - g * odd;
         let bits = k.to_bits().wrapping_sub(MAGIC.to_bits()).wrapping_add(127) << 23;
         (p + 1.0) * f32::from_bits(bits)
     }

@@ -275,7 +275,13 @@ fn check_activation<R: Real>(isa: Isa, tol: f64) {
             let mut want = d1[e].to_f64() * g0[e].to_f64();
             for k in 0..n_tan {
                 let o = (k + 1) * n + e;
-                assert_close("tangent", t[k * n + e].to_f64(), d1[e].to_f64() * u[o].to_f64(), tol, tol);
+                // One multiply in R on every path (the fused and the separate tangent passes alike).
+                assert_eq!(
+                    t[k * n + e].to_f64().to_bits(),
+                    (d1[e] * u[o]).to_f64().to_bits(),
+                    "{} tangent [{o}]",
+                    isa.name()
+                );
                 want += second(e).to_f64() * u[o].to_f64() * g0[o].to_f64();
                 assert_close("ū", g[o].to_f64(), d1[e].to_f64() * g0[o].to_f64(), tol, tol);
             }
@@ -326,10 +332,11 @@ fn check_adam<R: Real>(isa: Isa) {
     }
 }
 
-/// The portable softplus forward (the scalar kernels, and wasm's SIMD128 ones, which the compiler
-/// vectorises from it) takes its range split `e = e^−|x| > √2 − 1` by adding a selected constant or
-/// zero; it must give the bits of selecting between the two results, as it did before (the formula
-/// below, written with selects), for every `x`: the grid spans both signs, the split's boundary and
+/// The portable softplus forward (the scalar kernels, wasm's SIMD128 ones, which the compiler
+/// vectorises from it, and every instruction set's `f64` pass) runs in stages, computes `e^−|x|`
+/// without the negation (`Real::exp_neg_reduce`) and takes its range split `e = e^−|x| > √2 − 1` by
+/// adding a selected constant or zero; it must give the bits of the formula below, written in one
+/// piece with selects, as before, for every `x`: the grid spans both signs, the split's boundary and
 /// `e` near 1.
 fn check_softplus_split_bits<R: Real>(isa: Isa) {
     let mut xs: Vec<f64> = (0..40_000).map(|i| -30.0 + 60.0 * i as f64 / 39_999.0).collect();
@@ -391,9 +398,12 @@ lab_testkit::lab_test! {
     }
 
     fn regression_softplus_range_split_by_added_constants_gives_the_selects_bits() {
-        // The instruction sets that run the portable forward (x86's f32 one has its own formula).
-        for isa in Isa::available().into_iter().filter(|i| matches!(i, Isa::Scalar | Isa::Simd128)) {
-            check_softplus_split_bits::<f32>(isa);
+        // Every instruction set runs the portable forward in `f64`; in `f32` the ones without
+        // x86's own formula.
+        for isa in Isa::available() {
+            if matches!(isa, Isa::Scalar | Isa::Simd128) {
+                check_softplus_split_bits::<f32>(isa);
+            }
             check_softplus_split_bits::<f64>(isa);
         }
     }

@@ -43,3 +43,34 @@ fn polynomial_ln_1p_matches_libm_on_unit_interval() {
     assert!(w64 < 1e-15, "{w64:e}");
     assert!(w32 < 6e-7, "{w32:e}");
 }
+
+/// `exp_neg_reduce`/`exp_neg_finish` (the activation pass's `e^−|x|` without the negation) must give
+/// the bits of `exp_nonpos(−a)` for every `a ≥ 0`, the clamp, zero and a NaN included, in both
+/// precisions: the pass's results, and so training, did not change when it moved to them.
+fn check_exp_neg_bits<R: Real>(clamp: f64) {
+    let mut a: Vec<f64> = (0..60_000).map(|i| i as f64 * 0.0017).collect();
+    a.extend((0..2_000).map(|i| clamp * (1.0 + 1e-3 * (i as f64 / 999.5 - 1.0))));
+    a.extend([0.0, 1e-30, 1e-8, 0.5 * core::f64::consts::LN_2, clamp, 2.0 * clamp, 1e30, f64::INFINITY]);
+    for &v in &a {
+        let v = R::from_f64(v);
+        let (g, k) = R::exp_neg_reduce(v);
+        let got = R::exp_neg_finish(g, k).to_f64();
+        let want = R::exp_nonpos(-v).to_f64();
+        assert_eq!(got.to_bits(), want.to_bits(), "{} e^−a at a = {:e}: {got:e} against {want:e}", R::NAME, v.to_f64());
+    }
+    let nan = R::from_f64(f64::NAN);
+    let (g, k) = R::exp_neg_reduce(nan);
+    assert_eq!(
+        R::exp_neg_finish(g, k).to_f64().to_bits(),
+        R::exp_nonpos(-nan).to_f64().to_bits(),
+        "{} at NaN",
+        R::NAME
+    );
+}
+
+lab_testkit::lab_test! {
+    fn regression_exp_without_the_negation_gives_exp_nonpos_bits() {
+        check_exp_neg_bits::<f64>(708.0);
+        check_exp_neg_bits::<f32>(87.0);
+    }
+}

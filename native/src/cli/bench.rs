@@ -3,7 +3,7 @@
 
 use crate::error::{CliError, CliResult};
 use crate::threads::Threads;
-use lab_core::delan::bench::{product_shapes, EvalBench, ProductBench, ProductShape, TrainBench};
+use lab_core::delan::bench::{product_shapes, ActivationBench, EvalBench, ProductBench, ProductShape, TrainBench};
 use lab_core::delan::kernels::{self, Isa};
 use std::time::Instant;
 
@@ -85,11 +85,30 @@ fn time_products(isa: Isa, rows: usize, json: bool) -> CliResult {
         }
         out.push(serde_json::json!({ "product": what, "m": m, "n": n, "k": k, "us": best * 1e6, "gflops": gflops }));
     }
+    let mut act = ActivationBench::new(rows);
+    let reps = ((3e6 / act.elements() as f64) as usize).max(3);
+    let mut best = f64::MAX;
+    for _ in 0..5 {
+        let t = Instant::now();
+        std::hint::black_box(act.run(isa, reps));
+        best = best.min(t.elapsed().as_secs_f64() / reps as f64);
+    }
+    let ns_per_element = best * 1e9 / act.elements() as f64;
+    if !json {
+        println!(
+            "  {:38} {rows:>5} × {:>3}{:8}  {:>8.1} µs  {ns_per_element:>6.3} ns an element",
+            "activation forward (2 tangents)",
+            ActivationBench::WIDTH,
+            "",
+            best * 1e6
+        );
+    }
     let peak = multiply_add_peak(isa, 1);
     if json {
+        let act = serde_json::json!({ "us": best * 1e6, "ns_per_element": ns_per_element });
         println!(
             "{}",
-            serde_json::json!({ "isa": isa.name(), "rows": rows, "products": out, "fma_peak_gflops_1thread": peak })
+            serde_json::json!({ "isa": isa.name(), "rows": rows, "products": out, "activation_forward": act, "fma_peak_gflops_1thread": peak })
         );
     } else {
         println!("  the f32 multiply-add peak of one thread: {peak:.1} GFLOP/s (kernels {})", isa.name());

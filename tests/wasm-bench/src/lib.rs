@@ -115,3 +115,25 @@ impl DelanProduct {
 pub fn delan_kernels() -> String {
     lab_core::delan::kernels::best().name().to_string()
 }
+
+/// The activation forward pass alone ([`lab_core::delan::bench::ActivationBench`]), for
+/// `node delan.mjs --products`.
+#[wasm_bindgen]
+pub struct DelanActivation(lab_core::delan::bench::ActivationBench);
+
+#[wasm_bindgen]
+impl DelanActivation {
+    /// The pass over `rows` rows of 64 (with two tangent streams).
+    #[wasm_bindgen(constructor)]
+    pub fn new(rows: u32) -> DelanActivation {
+        DelanActivation(lab_core::delan::bench::ActivationBench::new(rows.max(1) as usize))
+    }
+    /// Activations per pass.
+    pub fn elements(&self) -> u32 {
+        self.0.elements() as u32
+    }
+    /// Run the pass `reps` times; returns a checksum.
+    pub fn run(&mut self, reps: u32) -> f32 {
+        self.0.run(lab_core::delan::kernels::best(), reps as usize)
+    }
+}

@@ -19,6 +19,17 @@ pub(crate) fn softplus3<T: Lanewise>(x: T) -> (T, T, T) {
 /// `Real::ln_1p_unit`), and `1 / (1 + e)`, from one division.
 #[inline(always)]
 fn softplus3_given_exp<T: Lanewise>(x: T, e: T) -> (T, T, T) {
+    let (r, s) = softplus_quotients(e);
+    let (s0, s1) = softplus_from_quotients(x, e, r, s);
+    // σ'' = σ'(1 − σ') = e^−|x| / (1 + e^−|x|)² for either sign of x.
+    let s2 = e * r * r;
+    (s0, s1, s2)
+}
+
+/// The division of [`softplus3_given_exp`]: `(r, s)`, `r = 1 / (1 + e)` and `s = num / den`, the
+/// argument of `2 atanh` (`num, den = e, e + 2`, or `e − 1, e + 3` above the split `e > √2 − 1`).
+#[inline(always)]
+fn softplus_quotients<T: Lanewise>(e: T) -> (T, T) {
     let one = T::lw_lit(1.0);
     let zero = T::lw_lit(0.0);
     let big = e.lw_gt(T::lw_lit(core::f64::consts::SQRT_2 - 1.0));
@@ -31,36 +42,55 @@ fn softplus3_given_exp<T: Lanewise>(x: T, e: T) -> (T, T, T) {
     let den = (e + T::lw_lit(2.0)) + T::lw_select(big, one, zero);
     let a = one + e;
     let inv = one / (a * den);
-    let r = den * inv;
-    let l = (num * a * inv).lw_atanh2_small();
-    let l = l + T::lw_select(big, T::lw_lit(core::f64::consts::LN_2), zero);
-    let s0 = x.lw_max(zero) + l;
-    let s1 = T::lw_select(x.lw_ge(zero), r, e * r);
-    // σ'' = σ'(1 − σ') = e^−|x| / (1 + e^−|x|)² for either sign of x.
-    let s2 = e * r * r;
-    (s0, s1, s2)
+    (den * inv, num * a * inv)
+}
+
+/// The rest of [`softplus3_given_exp`] from [`softplus_quotients`]: `(σ, σ')`.
+#[inline(always)]
+fn softplus_from_quotients<T: Lanewise>(x: T, e: T, r: T, s: T) -> (T, T) {
+    let zero = T::lw_lit(0.0);
+    let big = e.lw_gt(T::lw_lit(core::f64::consts::SQRT_2 - 1.0));
+    let l = s.lw_atanh2_small() + T::lw_select(big, T::lw_lit(core::f64::consts::LN_2), zero);
+    (x.lw_max(zero) + l, T::lw_select(x.lw_ge(zero), r, e * r))
 }
 
 /// Elements per [`softplus3_block`]: a whole 64-unit row (eight AVX2 `f32` vectors in flight; the
-/// activation pass took ≈ 15 % less time than with 32 in the training profile, BENCHMARKS.md).
+/// activation pass took ≈ 15 % less time than with 32 in the training profile, and in wasm 32 took
+/// ≈ 35 % more: BENCHMARKS.md).
 const BLOCK: usize = 64;
 
-/// `σ` and `σ'` of [`softplus3`] over one block of [`BLOCK`] elements, in stages (the exponential of
-/// every element, then the rest): each stage is a short loop of independent vectors, so the
-/// out-of-order core overlaps many more of the polynomial chains than one long loop body allows. Same
-/// operations per element, same bits.
+/// `σ` and `σ'` of [`softplus3`] over one block of [`BLOCK`] elements, in four stages — the range
+/// reduction of `e^−|x|` (`Real::exp_neg_reduce`: no negation), its polynomial, the division
+/// ([`softplus_quotients`]), the rest ([`softplus_from_quotients`]), which hands each `σ'` to `tail`
+/// (the tangent products, while it is in a register). Each stage is a short loop of independent
+/// vectors with few constants, so the out-of-order core overlaps many more of the polynomial chains
+/// than one long loop body allows, and V8's register allocator spills less (wasm: 1.9 → 1.5 ns an
+/// element with the tangents, BENCHMARKS.md). Same operations per element as [`softplus3`], same
+/// bits.
 #[inline(always)]
-fn softplus3_block<R: Real>(p: &[R], bias: &[R], h: &mut [R], d1: &mut [R]) {
+fn softplus3_block<R: Real>(p: &[R], bias: &[R], h: &mut [R], d1: &mut [R], mut tail: impl FnMut(usize, R)) {
     let (p, bias) = (&p[..BLOCK], &bias[..BLOCK]);
     let (h, d1) = (&mut h[..BLOCK], &mut d1[..BLOCK]);
     let mut x = [R::ZERO; BLOCK];
     let mut e = [R::ZERO; BLOCK];
+    let mut k = [R::ZERO; BLOCK];
     for i in 0..BLOCK {
         x[i] = p[i] + bias[i];
-        e[i] = R::exp_nonpos(-x[i].abs());
+        (e[i], k[i]) = R::exp_neg_reduce(x[i].abs());
     }
     for i in 0..BLOCK {
-        (h[i], d1[i], _) = softplus3_given_exp(x[i], e[i]);
+        e[i] = R::exp_neg_finish(e[i], k[i]);
+    }
+    let mut r = [R::ZERO; BLOCK];
+    let mut s = [R::ZERO; BLOCK];
+    for i in 0..BLOCK {
+        (r[i], s[i]) = softplus_quotients(e[i]);
+    }
+    for i in 0..BLOCK {
+        let s1;
+        (h[i], s1) = softplus_from_quotients(x[i], e[i], r[i], s[i]);
+        d1[i] = s1;
+        tail(i, s1);
     }
 }
 
@@ -130,13 +160,33 @@ pub(crate) fn forward<R: Real>(
                 let (p, hh, a) = (&pre[o..o + w], &mut h[o..o + w], &mut d1[o..o + w]);
                 let whole = w - w % BLOCK;
                 for j0 in (0..whole).step_by(BLOCK) {
-                    softplus3_block(
-                        &p[j0..j0 + BLOCK],
-                        &bias[j0..j0 + BLOCK],
-                        &mut hh[j0..j0 + BLOCK],
-                        &mut a[j0..j0 + BLOCK],
-                    );
-                    tangents(&a[j0..j0 + BLOCK], t, o + j0, BLOCK);
+                    if n_tan == 2 {
+                        // The two tangent streams of a two-degree-of-freedom system in the block's
+                        // last stage, from the register of `σ'` (wasm: ≈ 4 % less time for the pass
+                        // than the separate loop below); the same multiplications.
+                        let (t0, t1) = t.split_at_mut(n);
+                        let (t0, t1) = (&mut t0[o + j0..o + j0 + BLOCK], &mut t1[o + j0..o + j0 + BLOCK]);
+                        let (u0, u1) = (&u[o + j0..o + j0 + BLOCK], &u[n + o + j0..n + o + j0 + BLOCK]);
+                        softplus3_block(
+                            &p[j0..j0 + BLOCK],
+                            &bias[j0..j0 + BLOCK],
+                            &mut hh[j0..j0 + BLOCK],
+                            &mut a[j0..j0 + BLOCK],
+                            |i, s1| {
+                                t0[i] = s1 * u0[i];
+                                t1[i] = s1 * u1[i];
+                            },
+                        );
+                    } else {
+                        softplus3_block(
+                            &p[j0..j0 + BLOCK],
+                            &bias[j0..j0 + BLOCK],
+                            &mut hh[j0..j0 + BLOCK],
+                            &mut a[j0..j0 + BLOCK],
+                            |_, _| {},
+                        );
+                        tangents(&a[j0..j0 + BLOCK], t, o + j0, BLOCK);
+                    }
                 }
                 for j in whole..w {
                     let (s0, s1, _) = softplus3(p[j] + bias[j]);
