@@ -8,6 +8,13 @@ const { DelanTrain, DelanEval, DelanProduct, DelanActivation, delan_kernels, del
 if (process.argv[2] === '--products') {
   const rows = Number(process.argv[3] ?? 195);
   const products = [];
+  // Every product for 300 ms first: V8 compiles the kernels with its optimising tier (TurboFan) in
+  // the background while the baseline code runs; one product's own warm-up timed part of that.
+  {
+    const warm = Array.from({ length: DelanProduct.count() }, (_, i) => new DelanProduct(i, rows));
+    for (const w0 = performance.now(); performance.now() - w0 < 300;) for (const p of warm) p.run(1);
+    for (const p of warm) p.free();
+  }
   for (let i = 0; i < DelanProduct.count(); i++) {
     const p = new DelanProduct(i, rows);
     const reps = Math.max(3, Math.round(1e8 / p.flops()));
