@@ -168,27 +168,57 @@ pub struct ProductShape {
     pub csa: usize,
     /// `C = A · Bᵀ` with `B` `n × k` row-major (`gemm_nt`, the heads' forward product) instead.
     pub nt: bool,
+    /// Row stride of `C` (`C(i, j) = c[i·rsc + j·csc]`; at least `n` for `gemm`, which writes rows).
+    pub rsc: usize,
+    /// Column stride of `C` (`gemm_nt` only; `gemm`'s is 1).
+    pub csc: usize,
+    /// `C += A · B` (the weight gradients) rather than `C = A · B`.
+    pub accumulate: bool,
 }
 
 /// The paper-sized network's products for `rows` rows of the three streams (one chunk of a shard has
-/// `3 × (2·32 + 1) = 195`, the harnesses' default): the forward products of
-/// both layers and of the heads (`gemm_nt`), the heads' and second layer's weight gradients and
-/// input adjoints, the first layer's weight gradient.
+/// `3 × (2·32 + 1) = 195`, the harnesses' default), with the strides and accumulation of the step
+/// (`Delan::forward_batch`, `backward_batch`): the forward products of both layers and of the heads
+/// (`gemm_nt`, written head by head), the heads' and second layer's weight gradients and input
+/// adjoints, the first layer's weight gradient.
 pub fn product_shapes(rows: usize) -> [ProductShape; 8] {
-    let s = |what, m, n, k, rsa, csa| ProductShape { what, m, n, k, rsa, csa, nt: false };
+    // `C` row-major `m × n`.
+    let s = |what, m, n, k, rsa, csa, accumulate| ProductShape {
+        what,
+        m,
+        n,
+        k,
+        rsa,
+        csa,
+        nt: false,
+        rsc: n,
+        csc: 1,
+        accumulate,
+    };
     [
-        s("forward layer 1 (k = 4)", rows, 64, 4, 4, 1),
-        s("forward layer 2", rows, 64, 64, 64, 1),
-        ProductShape { what: "forward heads (n = 4, gemm_nt)", m: rows, n: 4, k: 64, rsa: 64, csa: 1, nt: true },
-        s("backward head weights (m = 4)", 4, 64, rows, 1, 4),
-        s("backward head input adjoint (k = 4)", rows, 64, 4, 4, 1),
-        s("backward layer 2 weights", 64, 64, rows, 1, 64),
-        s("backward layer 2 input adjoint", rows, 64, 64, 64, 1),
-        s("backward layer 1 weights (m = 4)", 4, 64, rows, 1, 4),
+        s("forward layer 1 (k = 4)", rows, 64, 4, 4, 1, false),
+        s("forward layer 2", rows, 64, 64, 64, 1, false),
+        ProductShape {
+            what: "forward heads (n = 4, gemm_nt)",
+            m: rows,
+            n: 4,
+            k: 64,
+            rsa: 64,
+            csa: 1,
+            nt: true,
+            rsc: 1,
+            csc: rows,
+            accumulate: false,
+        },
+        s("backward head weights (m = 4)", 4, 64, rows, rows, 1, true),
+        s("backward head input adjoint (k = 4)", rows, 64, 4, 1, rows, false),
+        s("backward layer 2 weights", 64, 64, rows, 1, 64, true),
+        s("backward layer 2 input adjoint", rows, 64, 64, 64, 1, false),
+        s("backward layer 1 weights (m = 4)", 4, 64, rows, 1, 4, true),
     ]
 }
 
-/// Buffers for timing one [`ProductShape`] (`f32`, accumulating into `C` as the weight gradients do).
+/// Buffers for timing one [`ProductShape`] (`f32`).
 #[derive(Clone, Debug)]
 pub struct ProductBench {
     shape: ProductShape,
@@ -200,10 +230,10 @@ pub struct ProductBench {
 impl ProductBench {
     /// Buffers of the shape's sizes (constant values: the timing does not depend on them).
     pub fn new(shape: ProductShape) -> Self {
-        let ProductShape { m, n, k, rsa, csa, .. } = shape;
+        let ProductShape { m, n, k, rsa, csa, rsc, csc, .. } = shape;
         let a = alloc::vec![0.5f32; (m.max(1) - 1) * rsa + (k.max(1) - 1) * csa + 1];
         let b = alloc::vec![0.25f32; k * n];
-        let c = alloc::vec![0.0f32; m * n];
+        let c = alloc::vec![0.0f32; (m.max(1) - 1) * rsc + (n.max(1) - 1) * csc + 1];
         Self { shape, a, b, c }
     }
 
@@ -220,12 +250,12 @@ impl ProductBench {
     /// Run the product `reps` times on `isa`; returns a checksum (so the work cannot be optimised
     /// away).
     pub fn run(&mut self, isa: super::kernels::Isa, reps: usize) -> f32 {
-        let ProductShape { m, n, k, rsa, csa, nt, .. } = self.shape;
+        let ProductShape { m, n, k, rsa, csa, nt, rsc, csc, accumulate, .. } = self.shape;
         for _ in 0..reps {
             if nt {
-                super::kernels::gemm_nt(isa, m, n, k, &self.a, rsa, &self.b, k, &mut self.c, n, 1, true);
+                super::kernels::gemm_nt(isa, m, n, k, &self.a, rsa, &self.b, k, &mut self.c, rsc, csc, accumulate);
             } else {
-                super::kernels::gemm(isa, m, n, k, &self.a, rsa, csa, &self.b, n, &mut self.c, n, true);
+                super::kernels::gemm(isa, m, n, k, &self.a, rsa, csa, &self.b, n, &mut self.c, rsc, accumulate);
             }
         }
         self.c[0]

@@ -102,6 +102,8 @@ fn delan_cli_bench_prints_the_figures_as_json() {
     let flops: f64 =
         products.iter().map(|p| 2.0 * ["m", "n", "k"].iter().map(|d| p[*d].as_f64().unwrap()).product::<f64>()).sum();
     assert_eq!(flops, 4.0 * 81408.0, "{v}");
+    // And the activation forward pass of the same rows.
+    assert!(v["activation_forward"]["ns_per_element"].as_f64().unwrap() > 0.0, "{v}");
 }
 
 #[test]
