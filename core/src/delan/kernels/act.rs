@@ -81,14 +81,14 @@ fn softplus3_block<R: Real>(p: &[R], bias: &[R], h: &mut [R], d1: &mut [R], mut 
     for i in 0..BLOCK {
         e[i] = R::exp_neg_finish(e[i], k[i]);
     }
-    let mut r = [R::ZERO; BLOCK];
-    let mut s = [R::ZERO; BLOCK];
+    // The quotients in the outputs' places (`r` in `d1`, `s` in `h`): each is read where the last
+    // stage then writes.
     for i in 0..BLOCK {
-        (r[i], s[i]) = softplus_quotients(e[i]);
+        (d1[i], h[i]) = softplus_quotients(e[i]);
     }
     for i in 0..BLOCK {
         let s1;
-        (h[i], s1) = softplus_from_quotients(x[i], e[i], r[i], s[i]);
+        (h[i], s1) = softplus_from_quotients(x[i], e[i], d1[i], h[i]);
         d1[i] = s1;
         tail(i, s1);
     }
