@@ -64,14 +64,22 @@ const BLOCK: usize = 64;
 /// ([`softplus_quotients`]), the rest ([`softplus_from_quotients`]), which hands each `σ'` to `tail`
 /// (the tangent products, while it is in a register). Each stage is a short loop of independent
 /// vectors with few constants, so the out-of-order core overlaps many more of the polynomial chains
-/// than one long loop body allows, and V8's register allocator spills less (wasm: 1.9 → 1.5 ns an
-/// element with the tangents, BENCHMARKS.md). Same operations per element as [`softplus3`], same
-/// bits.
+/// than one long loop body allows, and V8's register allocator spills less. The stages keep their
+/// values where the last stage reads and writes: `x = pre + bias` in the scratch `x` (the first
+/// tangent block, which `tail` then overwrites, when there is one), the quotients in `d1` and `h`
+/// (wasm: 1.9 → 1.4 ns an element with two tangent streams, BENCHMARKS.md). Same operations per
+/// element as [`softplus3`], same bits.
 #[inline(always)]
-fn softplus3_block<R: Real>(p: &[R], bias: &[R], h: &mut [R], d1: &mut [R], mut tail: impl FnMut(usize, R)) {
+fn softplus3_block<R: Real>(
+    p: &[R],
+    bias: &[R],
+    h: &mut [R],
+    d1: &mut [R],
+    x: &mut [R],
+    mut tail: impl FnMut(usize, R, &mut [R]),
+) {
     let (p, bias) = (&p[..BLOCK], &bias[..BLOCK]);
-    let (h, d1) = (&mut h[..BLOCK], &mut d1[..BLOCK]);
-    let mut x = [R::ZERO; BLOCK];
+    let (h, d1, x) = (&mut h[..BLOCK], &mut d1[..BLOCK], &mut x[..BLOCK]);
     let mut e = [R::ZERO; BLOCK];
     let mut k = [R::ZERO; BLOCK];
     for i in 0..BLOCK {
@@ -90,7 +98,7 @@ fn softplus3_block<R: Real>(p: &[R], bias: &[R], h: &mut [R], d1: &mut [R], mut 
         let s1;
         (h[i], s1) = softplus_from_quotients(x[i], e[i], d1[i], h[i]);
         d1[i] = s1;
-        tail(i, s1);
+        tail(i, s1, x);
     }
 }
 
@@ -162,8 +170,9 @@ pub(crate) fn forward<R: Real>(
                 for j0 in (0..whole).step_by(BLOCK) {
                     if n_tan == 2 {
                         // The two tangent streams of a two-degree-of-freedom system in the block's
-                        // last stage, from the register of `σ'` (wasm: ≈ 4 % less time for the pass
-                        // than the separate loop below); the same multiplications.
+                        // last stage, from the register of `σ'`, the first one's block the stages'
+                        // scratch for `x` (wasm: ≈ 4 % less time for the pass each); the same
+                        // multiplications.
                         let (t0, t1) = t.split_at_mut(n);
                         let (t0, t1) = (&mut t0[o + j0..o + j0 + BLOCK], &mut t1[o + j0..o + j0 + BLOCK]);
                         let (u0, u1) = (&u[o + j0..o + j0 + BLOCK], &u[n + o + j0..n + o + j0 + BLOCK]);
@@ -172,7 +181,8 @@ pub(crate) fn forward<R: Real>(
                             &bias[j0..j0 + BLOCK],
                             &mut hh[j0..j0 + BLOCK],
                             &mut a[j0..j0 + BLOCK],
-                            |i, s1| {
+                            t0,
+                            |i, s1, t0| {
                                 t0[i] = s1 * u0[i];
                                 t1[i] = s1 * u1[i];
                             },
@@ -183,7 +193,8 @@ pub(crate) fn forward<R: Real>(
                             &bias[j0..j0 + BLOCK],
                             &mut hh[j0..j0 + BLOCK],
                             &mut a[j0..j0 + BLOCK],
-                            |_, _| {},
+                            &mut [R::ZERO; BLOCK],
+                            |_, _, _| {},
                         );
                         tangents(&a[j0..j0 + BLOCK], t, o + j0, BLOCK);
                     }
