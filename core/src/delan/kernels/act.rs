@@ -65,8 +65,9 @@ const BLOCK: usize = 64;
 /// (the tangent products, while it is in a register). Each stage is a short loop of independent
 /// vectors with few constants, so the out-of-order core overlaps many more of the polynomial chains
 /// than one long loop body allows, and V8's register allocator spills less. The stages keep their
-/// values where the last stage reads and writes: `x = pre + bias` in the scratch `x` (the first
-/// tangent block, which `tail` then overwrites, when there is one), the quotients in `d1` and `h`
+/// values where the last stage reads and writes: `x = pre + bias` and `e = e^−|x|` in the scratch
+/// `x` and `e` (the two tangent blocks, which `tail` then overwrites, when there are two), the
+/// quotients in `d1` and `h`
 /// (wasm: 1.9 → 1.4 ns an element with two tangent streams, BENCHMARKS.md). Same operations per
 /// element as [`softplus3`], same bits.
 #[inline(always)]
@@ -76,11 +77,11 @@ fn softplus3_block<R: Real>(
     h: &mut [R],
     d1: &mut [R],
     x: &mut [R],
-    mut tail: impl FnMut(usize, R, &mut [R]),
+    e: &mut [R],
+    mut tail: impl FnMut(usize, R, &mut [R], &mut [R]),
 ) {
     let (p, bias) = (&p[..BLOCK], &bias[..BLOCK]);
-    let (h, d1, x) = (&mut h[..BLOCK], &mut d1[..BLOCK], &mut x[..BLOCK]);
-    let mut e = [R::ZERO; BLOCK];
+    let (h, d1, x, e) = (&mut h[..BLOCK], &mut d1[..BLOCK], &mut x[..BLOCK], &mut e[..BLOCK]);
     let mut k = [R::ZERO; BLOCK];
     for i in 0..BLOCK {
         x[i] = p[i] + bias[i];
@@ -98,7 +99,7 @@ fn softplus3_block<R: Real>(
         let s1;
         (h[i], s1) = softplus_from_quotients(x[i], e[i], d1[i], h[i]);
         d1[i] = s1;
-        tail(i, s1, x);
+        tail(i, s1, x, e);
     }
 }
 
@@ -170,8 +171,8 @@ pub(crate) fn forward<R: Real>(
                 for j0 in (0..whole).step_by(BLOCK) {
                     if n_tan == 2 {
                         // The two tangent streams of a two-degree-of-freedom system in the block's
-                        // last stage, from the register of `σ'`, the first one's block the stages'
-                        // scratch for `x` (wasm: ≈ 4 % less time for the pass each); the same
+                        // last stage, from the register of `σ'`, their blocks the stages' scratch for
+                        // `x` and `e` (wasm: ≈ 4 % less time for the pass each); the same
                         // multiplications.
                         let (t0, t1) = t.split_at_mut(n);
                         let (t0, t1) = (&mut t0[o + j0..o + j0 + BLOCK], &mut t1[o + j0..o + j0 + BLOCK]);
@@ -182,7 +183,8 @@ pub(crate) fn forward<R: Real>(
                             &mut hh[j0..j0 + BLOCK],
                             &mut a[j0..j0 + BLOCK],
                             t0,
-                            |i, s1, t0| {
+                            t1,
+                            |i, s1, t0, t1| {
                                 t0[i] = s1 * u0[i];
                                 t1[i] = s1 * u1[i];
                             },
@@ -194,7 +196,8 @@ pub(crate) fn forward<R: Real>(
                             &mut hh[j0..j0 + BLOCK],
                             &mut a[j0..j0 + BLOCK],
                             &mut [R::ZERO; BLOCK],
-                            |_, _, _| {},
+                            &mut [R::ZERO; BLOCK],
+                            |_, _, _, _| {},
                         );
                         tangents(&a[j0..j0 + BLOCK], t, o + j0, BLOCK);
                     }
