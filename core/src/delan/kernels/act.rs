@@ -67,9 +67,9 @@ const BLOCK: usize = 64;
 /// than one long loop body allows, and V8's register allocator spills less. The stages keep their
 /// values where the last stage reads and writes: `x = pre + bias` and `e = e^−|x|` in the scratch
 /// `x` and `e` (the two tangent blocks, which `tail` then overwrites, when there are two), the
-/// quotients in `d1` and `h`
-/// (wasm: 1.9 → 1.4 ns an element with two tangent streams, BENCHMARKS.md). Same operations per
-/// element as [`softplus3`], same bits.
+/// exponential's integer part in `d1` and then the quotients in `d1` and `h`: no stack arrays to
+/// clear or address (wasm: 1.9 → 1.3 ns an element with two tangent streams, BENCHMARKS.md). Same
+/// operations per element as [`softplus3`], same bits.
 #[inline(always)]
 fn softplus3_block<R: Real>(
     p: &[R],
@@ -82,13 +82,12 @@ fn softplus3_block<R: Real>(
 ) {
     let (p, bias) = (&p[..BLOCK], &bias[..BLOCK]);
     let (h, d1, x, e) = (&mut h[..BLOCK], &mut d1[..BLOCK], &mut x[..BLOCK], &mut e[..BLOCK]);
-    let mut k = [R::ZERO; BLOCK];
     for i in 0..BLOCK {
         x[i] = p[i] + bias[i];
-        (e[i], k[i]) = R::exp_neg_reduce(x[i].abs());
+        (e[i], d1[i]) = R::exp_neg_reduce(x[i].abs());
     }
     for i in 0..BLOCK {
-        e[i] = R::exp_neg_finish(e[i], k[i]);
+        e[i] = R::exp_neg_finish(e[i], d1[i]);
     }
     // The quotients in the outputs' places (`r` in `d1`, `s` in `h`): each is read where the last
     // stage then writes.
