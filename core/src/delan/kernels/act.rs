@@ -68,7 +68,7 @@ const BLOCK: usize = 64;
 /// values where the last stage reads and writes: `x = pre + bias` and `e = e^−|x|` in the scratch
 /// `x` and `e` (the two tangent blocks, which `tail` then overwrites, when there are two), the
 /// exponential's integer part in `d1` and then the quotients in `d1` and `h`: no stack arrays to
-/// clear or address (wasm: 1.9 → 1.3 ns an element with two tangent streams, BENCHMARKS.md). Same
+/// clear or address (wasm: 1.9 → 1.4 ns an element with two tangent streams, BENCHMARKS.md). Same
 /// operations per element as [`softplus3`], same bits.
 #[inline(always)]
 fn softplus3_block<R: Real>(
