@@ -105,9 +105,8 @@ pub fn run() -> CliResult {
 }
 
 /// Whether `command` opens a bridge link (or serves one): those keep Rust's handling of a closed
-/// output pipe (`SIGPIPE` ignored: the write fails and `println!` panics, which the link's panic hook
-/// turns into the safe stop; a signal would end the process before the hook or the drop guard could
-/// send 0 V).
+/// output pipe (`SIGPIPE` ignored: the write fails, and the report says so — `rig::print_json_report`;
+/// a signal would end the process before the drop guard or the panic hook could send 0 V).
 fn drives_a_link(command: &Command) -> bool {
     matches!(command, Command::Emulate(_) | Command::Probe(_) | Command::Record(_) | Command::BenchRig(_))
 }

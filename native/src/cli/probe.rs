@@ -214,7 +214,7 @@ pub fn run(args: Args) -> CliResult {
             "host_answer_us": {"p50": a50, "p99": a99, "max": amax},
             "encoder_range": ranges.map(|r| r.map(|(lo, hi)| [lo, hi])),
         });
-        println!("{v}");
+        crate::rig::print_json_report(&v);
     } else {
         eprintln!(
             "{} states ({} periods missed, {} decode errors of which {} CRC, {} out of order); the bridge reported \

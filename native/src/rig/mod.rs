@@ -60,6 +60,7 @@ mod outcome;
 pub mod realtime;
 pub mod recorder;
 mod report;
+pub(crate) use report::print_json_report;
 mod setup;
 mod signals;
 pub mod status;

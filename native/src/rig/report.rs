@@ -74,7 +74,7 @@ pub(super) fn finish(
             },
             "record": record_path, "rows": rows,
         });
-        println!("{v}");
+        print_json_report(&v);
     } else {
         if let Some(s) = summary {
             eprintln!(
@@ -135,5 +135,16 @@ fn calibration_json(c: &Option<Calibration>) -> serde_json::Value {
             "pendulum_hanging_counts": c.offsets.pendulum_hanging_counts, "ends_counts": c.ends_counts,
             "span": c.span, "duration_s": c.duration_s,
         }),
+    }
+}
+
+/// Print a `--json` report on standard output. A closed or failing output (`… --json | head -c 0`)
+/// is said on stderr and changes nothing else: the link was closed safely before the report, the
+/// recording is written, and the exit code stays the run's.
+pub(crate) fn print_json_report(v: &serde_json::Value) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = writeln!(out, "{v}").and_then(|()| out.flush()) {
+        eprintln!("lab-native: warning: the --json report could not be written to standard output: {e}");
     }
 }

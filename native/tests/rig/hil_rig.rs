@@ -260,3 +260,37 @@ fn probe_streams_a_hil_card_with_the_amplifier_off() {
     assert!(r.report["encoder_range"][1][1].as_i64().unwrap() > 20, "the released pendulum swung: {}", r.report);
     assert!(r.ticks().all(|t| t["enable"] == false), "probe never enables the amplifier");
 }
+
+/// A rig command's `--json` report to a closed standard output panicked ("failed printing to
+/// stdout", exit 101, after the safe stop). Now the run ends with its own exit code and says on stderr
+/// that the report was lost; the reading end is closed before the process starts.
+#[test]
+fn regression_a_closed_output_pipe_does_not_change_a_rig_runs_exit_code() {
+    use std::os::fd::{FromRawFd, OwnedFd};
+    let _g = lock();
+    let dir = Scratch::new("lab-hil", "closed-stdout");
+    for args in [
+        &["probe", "--device", "hil:qube_servo2_usb:0", "--periods", "100"][..],
+        &["--device", "hil:qube_servo2_usb:0", "--duration", "1", "--state-timeout-ms", "300"][..],
+    ] {
+        let mut fds = [0; 2];
+        // SAFETY: `pipe` fills two new descriptors, which the `OwnedFd`s below then own.
+        assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0, "pipe");
+        let (read, write) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+        drop(read);
+        let out = Command::new(env!("CARGO_BIN_EXE_lab-native"))
+            .args(args)
+            .arg("--json")
+            .env("LAB_HIL_LIB", hil_sim())
+            .env("HIL_SIM_LOG", dir.path("hil.jsonl"))
+            .env("HIL_SIM_INITIAL", "0,3.1,0,0")
+            .env("LAB_HIL_WATCHDOG_PERIODS", "100")
+            .stdout(write)
+            .output()
+            .expect("run lab-native");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{args:?}: a panic on the closed pipe:\n{err}");
+        assert_eq!(out.status.code(), Some(0), "{args:?}: the run's own exit code; stderr:\n{err}");
+        assert!(err.contains("the --json report could not be written"), "{args:?}: said on stderr:\n{err}");
+    }
+}
