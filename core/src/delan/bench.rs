@@ -286,9 +286,11 @@ impl ActivationBench {
     /// softplus, deterministic), tangents in `[0, 1)`.
     pub fn new(rows: usize) -> Self {
         let n = rows * Self::WIDTH;
-        let pre = (0..n).map(|i| (i * 7919 % 1201) as f32 / 100.0 - 6.0).collect();
+        // In `u64`: `i · 104 729` leaves a 32-bit `usize` (wasm) from ≈ 41 000 elements on.
+        let spread = |i: usize, mul: u64, m: u64| (i as u64 * mul % m) as f32;
+        let pre = (0..n).map(|i| spread(i, 7919, 1201) / 100.0 - 6.0).collect();
         let bias = (0..Self::WIDTH).map(|j| j as f32 / Self::WIDTH as f32 - 0.5).collect();
-        let u = (0..Self::TANGENTS * n).map(|i| (i * 104_729 % 997) as f32 / 997.0).collect();
+        let u = (0..Self::TANGENTS * n).map(|i| spread(i, 104_729, 997) / 997.0).collect();
         let (h, d1, t) = (alloc::vec![0.0; n], alloc::vec![0.0; n], alloc::vec![0.0; Self::TANGENTS * n]);
         Self { rows, pre, bias, u, h, d1, t }
     }

@@ -63,6 +63,17 @@ pub struct Args {
     products: Option<usize>,
 }
 
+/// The fastest of five timings of `run(reps)`, in seconds per repetition.
+fn best_of_five(reps: usize, mut run: impl FnMut(usize) -> f32) -> f64 {
+    (0..5)
+        .map(|_| {
+            let t = Instant::now();
+            std::hint::black_box(run(reps));
+            t.elapsed().as_secs_f64() / reps as f64
+        })
+        .fold(f64::MAX, f64::min)
+}
+
 /// `bench --products ROWS`: each product of the paper-sized network's step alone, `f32`.
 fn time_products(isa: Isa, rows: usize, json: bool) -> CliResult {
     if rows == 0 {
@@ -72,13 +83,7 @@ fn time_products(isa: Isa, rows: usize, json: bool) -> CliResult {
     for shape in product_shapes(rows) {
         let ProductShape { what, m, n, k, .. } = shape;
         let mut p = ProductBench::new(shape);
-        let reps = ((2e8 / (m * n * k) as f64) as usize).max(3);
-        let mut best = f64::MAX;
-        for _ in 0..5 {
-            let t = Instant::now();
-            std::hint::black_box(p.run(isa, reps));
-            best = best.min(t.elapsed().as_secs_f64() / reps as f64);
-        }
+        let best = best_of_five(((2e8 / (m * n * k) as f64) as usize).max(3), |reps| p.run(isa, reps));
         let gflops = p.flops() / best / 1e9;
         if !json {
             println!("  {what:38} {m:>5} × {n:>3} × {k:>5}  {:>8.1} µs  {gflops:>6.1} GFLOP/s", best * 1e6);
@@ -86,14 +91,9 @@ fn time_products(isa: Isa, rows: usize, json: bool) -> CliResult {
         out.push(serde_json::json!({ "product": what, "m": m, "n": n, "k": k, "us": best * 1e6, "gflops": gflops }));
     }
     let mut act = ActivationBench::new(rows);
-    let reps = ((3e6 / act.elements() as f64) as usize).max(3);
-    let mut best = f64::MAX;
-    for _ in 0..5 {
-        let t = Instant::now();
-        std::hint::black_box(act.run(isa, reps));
-        best = best.min(t.elapsed().as_secs_f64() / reps as f64);
-    }
-    let ns_per_element = best * 1e9 / act.elements() as f64;
+    let elements = act.elements();
+    let best = best_of_five(((3e6 / elements as f64) as usize).max(3), |reps| act.run(isa, reps));
+    let ns_per_element = best * 1e9 / elements as f64;
     if !json {
         println!(
             "  {:38} {rows:>5} × {:>3}{:8}  {:>8.1} µs  {ns_per_element:>6.3} ns an element",
