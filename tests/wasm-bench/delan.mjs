@@ -1,12 +1,16 @@
-// Times the DeLaN workload in wasm: node delan.mjs [steps] [evals]
-// (the same code `lab-native bench --json` times natively; one thread).
+// Times the DeLaN workload in wasm: node delan.mjs [steps] [evals] [--samples N]
+// (the same code `lab-native bench --json [--samples N]` times natively; one thread; the batches are
+// drawn from N synthetic samples, 4096 by default, whose inputs stay in L2).
 // node delan.mjs --products [rows]: each matrix product of a step alone (as `lab-native bench
 // --products`; best of five, default one chunk's 195 rows) and the activation forward pass, one JSON object.
 import { createRequire } from 'node:module';
 const require = createRequire(import.meta.url);
 const { DelanTrain, DelanEval, DelanProduct, DelanActivation, delan_kernels, delan_multiply_add_peak } = require(process.env.LAB_WASM_BENCH_PKG || './pkg/lab_wasm_bench.js');
-if (process.argv[2] === '--products') {
-  const rows = Number(process.argv[3] ?? 195);
+const args = process.argv.slice(2);
+const samplesAt = args.indexOf('--samples');
+const samples = samplesAt >= 0 ? Number(args.splice(samplesAt, 2)[1]) : 4096;
+if (args[0] === '--products') {
+  const rows = Number(args[1] ?? 195);
   const products = [];
   // Every product for 300 ms first: V8 compiles the kernels with its optimising tier (TurboFan) in
   // the background while the baseline code runs; one product's own warm-up timed part of that.
@@ -46,15 +50,15 @@ if (process.argv[2] === '--products') {
   console.log(JSON.stringify({ benchmark: 'delan products (wasm, node ' + process.version + ', 1 thread)', kernels: delan_kernels(), rows, products, activation_forward, multiply_add_peak_gflops: Math.round(peak * 10) / 10 }, null, 1));
   process.exit(0);
 }
-const steps = Number(process.argv[2] ?? 300);
-const evals = Number(process.argv[3] ?? 20000);
-const train = new DelanTrain(0);
+const steps = Number(args[0] ?? 300);
+const evals = Number(args[1] ?? 20000);
+const train = DelanTrain.with_samples(0, samples);
 // Untimed steps for 300 ms first (on a trainer of their own, so that the timed one's loss does not
 // depend on them): V8 runs new wasm code from its baseline compiler (Liftoff) until the optimising
 // tier (TurboFan) has compiled it in the background; ten steps timed part of that (and measured
 // ≈ 12 % less). The JAX anchor's first, compiling step is untimed too.
 {
-  const warm = new DelanTrain(1);
+  const warm = DelanTrain.with_samples(1, samples);
   for (const w0 = performance.now(); performance.now() - w0 < 300;) warm.run(10);
   warm.free();
 }
@@ -83,7 +87,7 @@ const samplesPerS = steps * train.samples_per_step() / trainS;
 const productsGflops = samplesPerS * train.product_flops_per_sample() / 1e9;
 console.log(JSON.stringify({
   benchmark: 'delan (wasm, node ' + process.version + ', 1 thread)', kernels: delan_kernels(), steps,
-  batch: train.samples_per_step(), train_samples_per_s: Math.round(samplesPerS),
+  batch: train.samples_per_step(), samples, train_samples_per_s: Math.round(samplesPerS),
   eval_us_per_state: Math.round(evalS / evals * 1e9) / 1000,
   eval_f64_us_per_state: Math.round(eval64S / evals * 1e9) / 1000, final_loss: loss, checksum: sink + sink64,
   product_flop_per_sample: train.product_flops_per_sample(),

@@ -5,7 +5,7 @@
 
 use super::config::TrainConfig;
 use super::train::{Executor, Serial, Trainer};
-use super::DelanModel;
+use super::{DelanError, DelanModel};
 use crate::dataset::{Dataset, Sample};
 use crate::model::{State, StateTerms};
 use crate::rng::Rng;
@@ -58,16 +58,28 @@ pub struct TrainBench {
 }
 
 impl TrainBench {
-    /// The workload on 4096 synthetic samples.
+    /// Synthetic samples in the workload of [`new`](Self::new): their inputs (≈ 200 kB in `f32`) stay in
+    /// a core's L2 cache, as the JAX anchor's batches do.
+    pub const SAMPLES: usize = 4096;
+
+    /// The workload on [`SAMPLES`](Self::SAMPLES) synthetic samples.
     pub fn new(seed: u64) -> Self {
-        let data = synthetic_furuta(4096, seed);
-        let trainer = Trainer::new(&paper_config(seed), &data, None).expect("the paper configuration is valid");
-        Self { trainer }
+        Self::with_samples(seed, Self::SAMPLES).expect("the paper configuration is valid")
     }
 
-    /// Samples per training step.
+    /// The workload on `samples` synthetic samples: a data set of a real recording's size (60 000 for
+    /// the page's 120 s at 500 Hz, ≈ 3 MB of inputs in `f32`) does not fit in L2, and its batches
+    /// gather scattered rows from further away. An error if the trainer cannot use that many (fewer
+    /// than a few batches' worth, or beyond the data set's index range).
+    pub fn with_samples(seed: u64, samples: usize) -> Result<Self, DelanError> {
+        let data = synthetic_furuta(samples, seed);
+        Ok(Self { trainer: Trainer::new(&paper_config(seed), &data, None)? })
+    }
+
+    /// Samples per training step ([`Trainer::batch_samples`]: fewer than [`BATCH`] only on a data set
+    /// with fewer than `BATCH / 2` consecutive pairs).
     pub fn samples_per_step(&self) -> usize {
-        BATCH
+        self.trainer.batch_samples()
     }
 
     /// Floating-point operations of the matrix products per training sample (a multiply-add counts

@@ -140,6 +140,26 @@ pub fn shard_gradient<R: Real, const N: usize>(inp: &ShardInput<'_, R, N>, out: 
     }
 }
 
+/// Ask for every cache line the training data of `pairs` occupy (each pair two consecutive samples):
+/// the pairs are scattered over a data set larger than the nearer caches (a 120 s recording's inputs
+/// are ≈ 3 MB), and copying them in and gathering the mechanics' values waited on one miss after
+/// another (BENCHMARKS.md, eighth stop). A hint: no value changes.
+#[inline]
+fn prefetch_pairs<R: Real, const N: usize>(data: &TrainSet<R, N>, pairs: &[u32], d0: usize) {
+    for &a in pairs {
+        let i = a as usize;
+        let (p0, p1) = (i * d0, (i + 2) * d0 - 1);
+        let (t0, t1) = (i * N * d0, (i + 2) * N * d0 - 1);
+        for x in [&data.phi[p0], &data.phi[p1], &data.dphi[t0], &data.dphi[t1]] {
+            kernels::prefetch(x);
+        }
+        kernels::prefetch(&data.dq[i]);
+        kernels::prefetch(&data.ddq[i]);
+        kernels::prefetch(&data.tau[i]);
+        kernels::prefetch(&data.dt[i]);
+    }
+}
+
 /// One chunk of a shard (`pairs`, their targets; `star`: the features `[φ ; ∂φ/∂q]` of `q*`): forward,
 /// per-sample loss and adjoints, backward (the network's gradient added to `grad`); the loss sums and
 /// the friction gradient into `sums`.
@@ -164,6 +184,10 @@ fn chunk_gradient<R: Real, const N: usize>(
     let star = rows - 1;
     ws.ensure(net, rows);
     let data = inp.data;
+    // Every miss of the chunk's data at once, before the copies (and later the mechanics) wait on
+    // them one after another. (Issued a chunk ahead instead, while the previous chunk computes, they
+    // were no faster.)
+    prefetch_pairs(data, pairs, d0);
     for (p, &a) in pairs.iter().enumerate() {
         for (r, i) in [(2 * p, a as usize), (2 * p + 1, a as usize + 1)] {
             ws.set_input::<N>(d0, r, &data.phi[i * d0..(i + 1) * d0], &data.dphi[i * N * d0..(i + 1) * N * d0]);

@@ -658,8 +658,18 @@ impl<R: Real, const N: usize> Trainer<R, N> {
         }
     }
 
+    /// Samples in each step's batch, counted as the loss counts them (two per consecutive pair): the
+    /// configuration's `batch_size`, or twice the training pairs when the data have fewer.
+    pub fn batch_samples(&self) -> usize {
+        2 * self.batch_pairs()
+    }
+
+    fn batch_pairs(&self) -> usize {
+        (self.config.batch_size / 2).min(self.train.pair_count()).max(1)
+    }
+
     fn next_batch(&mut self) {
-        let want = (self.config.batch_size / 2).min(self.train.pair_count()).max(1);
+        let want = self.batch_pairs();
         self.batch.clear();
         while self.batch.len() < want {
             if self.position >= self.order.len() {

@@ -56,6 +56,10 @@ pub struct Args {
     /// Limit the kernels to an instruction set (scalar, avx2, avx512) to compare them.
     #[arg(long)]
     isa: Option<String>,
+    /// Synthetic samples the training batches are drawn from. The default's inputs stay in L2, as the
+    /// JAX anchor's batches do; 60000 is the page's 120 s recording (its batches gather from beyond L2).
+    #[arg(long, default_value_t = TrainBench::SAMPLES)]
+    samples: usize,
     /// Instead: time each matrix product of a training step alone at its shape, for `ROWS` rows of the
     /// three streams (one thread, best of five; default one chunk of a shard, 3 × (2·32 + 1) = 195;
     /// 3075 is a whole unchunked batch of 512).
@@ -129,6 +133,11 @@ pub fn run(args: Args) -> CliResult {
     if args.steps == 0 || args.evals == 0 {
         return Err(CliError::Usage("--steps and --evals must be positive".into()));
     }
+    // Fail here, before any timing, if the trainer cannot use that many samples.
+    for seed in [0, 1] {
+        TrainBench::with_samples(seed, args.samples)
+            .map_err(|e| CliError::Usage(format!("--samples {}: {e}", args.samples)))?;
+    }
     let isa = kernels::best();
     if let Some(rows) = args.products {
         return time_products(isa, rows, args.json);
@@ -138,12 +147,13 @@ pub fn run(args: Args) -> CliResult {
     let time_training = |threads: usize| {
         let mut exec = Threads::new(threads);
         // The warm-up on a trainer of its own, so that the timed one's loss does not depend on it.
-        let mut warm = TrainBench::new(1);
+        let bench = |seed| TrainBench::with_samples(seed, args.samples).expect("checked above");
+        let mut warm = bench(1);
         let t_warm = Instant::now();
         while t_warm.elapsed().as_millis() < u128::from(args.warmup_ms) {
             warm.run_with(10, &mut exec);
         }
-        let mut b = TrainBench::new(0);
+        let mut b = bench(0);
         b.run_with(10, &mut exec);
         let mut steps_us = Vec::with_capacity(args.steps as usize);
         let mut loss = f64::NAN;
@@ -156,13 +166,14 @@ pub fn run(args: Args) -> CliResult {
         let dt = t0.elapsed().as_secs_f64();
         steps_us.sort_by(f64::total_cmp);
         let p5 = steps_us[steps_us.len() / 20];
-        ((args.steps as f64) * b.samples_per_step() as f64 / dt, loss, p5, b.product_flops_per_sample() as f64)
+        let batch = b.samples_per_step();
+        ((args.steps as f64) * batch as f64 / dt, loss, p5, b.product_flops_per_sample() as f64, batch)
     };
-    let (sps, loss, p5, flops) = time_training(args.threads);
+    let (sps, loss, p5, flops, batch) = time_training(args.threads);
     let (sps1, p5_1) = if args.threads == 1 {
         (sps, p5)
     } else {
-        let (s, _, p, _) = time_training(1);
+        let (s, _, p, _, _) = time_training(1);
         (s, p)
     };
     let e = EvalBench::new(0);
@@ -200,9 +211,10 @@ pub fn run(args: Args) -> CliResult {
             "eval_f64_us_per_state": (eval_f64_us * 1000.0).round() / 1000.0,
             "threads": args.threads,
             "isa": isa.name(),
-            "batch": 512,
+            "batch": batch,
             "width": 64,
             "steps": args.steps,
+            "samples": args.samples,
             "final_loss": loss,
             "product_flop_per_sample": flops,
             "products_gflops": (products_gflops * 10.0).round() / 10.0,
@@ -215,7 +227,9 @@ pub fn run(args: Args) -> CliResult {
         println!("{out}");
     } else {
         println!(
-            "DeLaN bench (2 DoF, 2×64 softplus, batch 512, f32 training and network evaluation, kernels {})",
+            "DeLaN bench (2 DoF, 2×64 softplus, batch {batch} of {} samples, f32 training and network evaluation, \
+             kernels {})",
+            args.samples,
             isa.name()
         );
         println!(

@@ -164,6 +164,15 @@ fn regression_a_model_file_declaring_a_huge_network_gets_an_error_not_an_abort()
 }
 
 #[test]
+fn bench_rejects_a_data_set_too_small_to_train_on() {
+    for n in ["0", "1"] {
+        let (code, err) = fails(bin().args(["bench", "--samples", n]));
+        assert_eq!(code, Some(2), "{err}");
+        assert!(err.contains(&format!("--samples {n}")) && err.contains("two training samples"), "{err}");
+    }
+}
+
+#[test]
 fn regression_threads_are_bounded() {
     let (code, err) = fails(bin().args(["bench", "--threads", "100000"]));
     assert_eq!(code, Some(2), "{err}");

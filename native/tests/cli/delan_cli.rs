@@ -91,6 +91,16 @@ fn delan_cli_bench_prints_the_figures_as_json() {
     assert!(v["train_samples_per_s"].as_f64().unwrap() > 0.0, "{v}");
     assert!(v["eval_us_per_state"].as_f64().unwrap() > 0.0, "{v}");
     assert!(v["train_step_us_p5"].as_f64().unwrap() > 0.0 && v["product_flop_per_sample"] == 81408.0, "{v}");
+    assert!(v["batch"] == 512 && v["samples"] == 4096, "{v}");
+    // Batches from a larger data set; and from one smaller than a batch, whose rate counts the samples
+    // a step really trains on (the bench had counted 512 a step whatever the data).
+    let out = run(bin().args(["bench", "--json", "--steps", "3", "--evals", "200", "--samples", "60000"]));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["batch"] == 512 && v["samples"] == 60000 && v["train_samples_per_s"].as_f64().unwrap() > 0.0, "{v}");
+    let out = run(bin().args(["bench", "--json", "--steps", "3", "--evals", "200", "--samples", "100"]));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    // All 99 consecutive pairs of the 100 samples, two samples each.
+    assert!(v["batch"] == 198 && v["samples"] == 100, "{v}");
     // Each product of a step alone, at a given number of rows.
     let out = run(bin().args(["bench", "--json", "--products", "12"]));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();

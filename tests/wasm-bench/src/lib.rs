@@ -27,6 +27,13 @@ impl DelanTrain {
     pub fn new(seed: u32) -> DelanTrain {
         DelanTrain(lab_core::delan::bench::TrainBench::new(u64::from(seed)))
     }
+    /// The workload on `samples` synthetic samples (the default's 4096 stay in L2; 60000 is the
+    /// page's 120 s recording); an error naming the field if the trainer cannot use that many.
+    pub fn with_samples(seed: u32, samples: u32) -> Result<DelanTrain, JsError> {
+        lab_core::delan::bench::TrainBench::with_samples(u64::from(seed), samples as usize)
+            .map(DelanTrain)
+            .map_err(|e| JsError::new(&format!("samples {samples}: {e}")))
+    }
     /// Run `steps` training steps; returns the last loss.
     pub fn run(&mut self, steps: u32) -> f64 {
         self.0.run(u64::from(steps))

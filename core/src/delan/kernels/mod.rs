@@ -418,6 +418,26 @@ pub fn act_forward<R: Real>(
     }
 }
 
+/// Ask the cache hierarchy for the line that holds `x`, ahead of its use: x86-64's `prefetcht0`; in
+/// wasm, which has no prefetch, a load whose value is dropped (volatile, so that it stays: the
+/// processor still overlaps such independent misses); nothing elsewhere. No value, and so no bit,
+/// changes.
+#[inline(always)]
+pub(crate) fn prefetch<T: Copy>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch reads nothing into the program and never faults; `x` is a live reference.
+    unsafe {
+        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>((x as *const T).cast());
+    }
+    #[cfg(target_arch = "wasm32")]
+    // SAFETY: `x` is a live reference to an initialised `Copy` value.
+    unsafe {
+        let _ = core::ptr::read_volatile(x);
+    }
+    #[cfg(not(any(target_arch = "x86_64", target_arch = "wasm32")))]
+    let _ = x;
+}
+
 /// A computation whose `#[inline(always)]` [`run`](Kernel::run) the wrappers of [`run_kernel`]
 /// compile for one instruction set (as the activation passes are): element-wise code over
 /// [`Pack`](super::lanewise::Pack)s becomes that set's vector instructions.
