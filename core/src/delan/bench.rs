@@ -69,8 +69,8 @@ impl TrainBench {
 
     /// The workload on `samples` synthetic samples: a data set of a real recording's size (60 000 for
     /// the page's 120 s at 500 Hz, ≈ 3 MB of inputs in `f32`) does not fit in L2, and its batches
-    /// gather scattered rows from further away. An error if the trainer cannot use that many (fewer
-    /// than a few batches' worth, or beyond the data set's index range).
+    /// gather scattered rows from further away. An error if the trainer cannot train on them (fewer
+    /// than two samples: no consecutive pair).
     pub fn with_samples(seed: u64, samples: usize) -> Result<Self, DelanError> {
         let data = synthetic_furuta(samples, seed);
         Ok(Self { trainer: Trainer::new(&paper_config(seed), &data, None)? })

@@ -120,6 +120,9 @@ fn time_products(isa: Isa, rows: usize, json: bool) -> CliResult {
     Ok(())
 }
 
+/// The largest `--samples`.
+const MAX_SAMPLES: usize = 2_000_000;
+
 /// Run `bench`.
 pub fn run(args: Args) -> CliResult {
     if let Some(name) = &args.isa {
@@ -133,7 +136,11 @@ pub fn run(args: Args) -> CliResult {
     if args.steps == 0 || args.evals == 0 {
         return Err(CliError::Usage("--steps and --evals must be positive".into()));
     }
-    // Fail here, before any timing, if the trainer cannot use that many samples.
+    // Fail here, before any timing, if the trainer cannot use that many samples (or their simulation
+    // would take minutes: 2 000 000 samples are 67 min of a 500 Hz recording, ≈ 150 MB).
+    if args.samples > MAX_SAMPLES {
+        return Err(CliError::Usage(format!("--samples {}: at most {MAX_SAMPLES}", args.samples)));
+    }
     for seed in [0, 1] {
         TrainBench::with_samples(seed, args.samples)
             .map_err(|e| CliError::Usage(format!("--samples {}: {e}", args.samples)))?;

@@ -170,6 +170,9 @@ fn bench_rejects_a_data_set_too_small_to_train_on() {
         assert_eq!(code, Some(2), "{err}");
         assert!(err.contains(&format!("--samples {n}")) && err.contains("two training samples"), "{err}");
     }
+    let (code, err) = fails(bin().args(["bench", "--samples", "2000001"]));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--samples 2000001: at most 2000000"), "{err}");
 }
 
 #[test]
