@@ -136,31 +136,33 @@ pub fn run(args: Args) -> CliResult {
     if args.steps == 0 || args.evals == 0 {
         return Err(CliError::Usage("--steps and --evals must be positive".into()));
     }
-    // Fail here, before any timing, if the trainer cannot use that many samples (or their simulation
-    // would take minutes: 2 000 000 samples are 67 min of a 500 Hz recording, ≈ 150 MB).
-    if args.samples > MAX_SAMPLES {
-        return Err(CliError::Usage(format!("--samples {}: at most {MAX_SAMPLES}", args.samples)));
-    }
-    for seed in [0, 1] {
-        TrainBench::with_samples(seed, args.samples)
-            .map_err(|e| CliError::Usage(format!("--samples {}: {e}", args.samples)))?;
-    }
     let isa = kernels::best();
     if let Some(rows) = args.products {
         return time_products(isa, rows, args.json);
     }
+    // The timed trainer and the warm-up's, built once (a large data set's simulation takes a while;
+    // each timing starts from a copy) and before any timing, so that a data set the trainer cannot use
+    // is a usage error (as one whose simulation would take minutes: 2 000 000 samples are 67 min of a
+    // 500 Hz recording, ≈ 150 MB).
+    if args.samples > MAX_SAMPLES {
+        return Err(CliError::Usage(format!("--samples {}: at most {MAX_SAMPLES}", args.samples)));
+    }
+    let fresh = |seed| {
+        TrainBench::with_samples(seed, args.samples)
+            .map_err(|e| CliError::Usage(format!("--samples {}: {e}", args.samples)))
+    };
+    let (timed, warm_up) = (fresh(0)?, fresh(1)?);
     // Samples/s, the last loss, the 5th percentile of the step times (µs: the machine's undisturbed
     // speed, when the VM's other tenants move the mean) and the products' FLOP per sample.
     let time_training = |threads: usize| {
         let mut exec = Threads::new(threads);
         // The warm-up on a trainer of its own, so that the timed one's loss does not depend on it.
-        let bench = |seed| TrainBench::with_samples(seed, args.samples).expect("checked above");
-        let mut warm = bench(1);
+        let mut warm = warm_up.clone();
         let t_warm = Instant::now();
         while t_warm.elapsed().as_millis() < u128::from(args.warmup_ms) {
             warm.run_with(10, &mut exec);
         }
-        let mut b = bench(0);
+        let mut b = timed.clone();
         b.run_with(10, &mut exec);
         let mut steps_us = Vec::with_capacity(args.steps as usize);
         let mut loss = f64::NAN;
