@@ -85,8 +85,11 @@ impl ExplorationConfig {
     /// Check the numbers; the error names the field.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |field: &str, message: String| Err(ConfigError { field: field.into(), message });
-        if !(self.duration_s.is_finite() && self.duration_s > 0.0 && self.duration_s <= 3600.0) {
-            return bad("duration_s", alloc::format!("must be in (0, 3600] s, got {}", self.duration_s));
+        // At least ten control periods: a shorter recording rounded to no period at all and was
+        // written as a header without data.
+        let min_s = 10.0 * CONTROL_PERIOD_S;
+        if !(self.duration_s.is_finite() && self.duration_s >= min_s && self.duration_s <= 3600.0) {
+            return bad("duration_s", alloc::format!("must be in [{min_s}, 3600] s, got {}", self.duration_s));
         }
         self.policy_settings().validate()?;
         if let Some(c) = self.derivative_cutoff_rad_s {

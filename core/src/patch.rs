@@ -83,6 +83,12 @@ pub fn merge_checked(base: &mut Value, patch: Value, path: &str) -> Result<(), P
             }
             Ok(())
         }
+        // A whole-number field takes a whole number of its sign (serde refuses `2.5` or `-1` for a
+        // `u32` too, but without the field's path).
+        (Value::Number(b), Value::Number(p)) if (b.is_u64() && !p.is_u64()) || (b.is_i64() && !p.is_i64()) => {
+            let want = if b.is_u64() { "a whole number ≥ 0" } else { "a whole number" };
+            Err(PatchError { field: here(path), message: format!("expected {want}, found {p}") })
+        }
         (slot @ Value::Number(_), v @ Value::Number(_))
         | (slot @ Value::Bool(_), v @ Value::Bool(_))
         | (slot @ Value::String(_), v @ Value::String(_)) => {

@@ -122,14 +122,24 @@ async fn run() -> Result<(), String> {
     dom::set_data("initMs", &format!("{:.1}", app::now_ms() - t0));
     // The last data set, restored in the background (it may be megabytes).
     let system = app.borrow().lab.setup().system;
+    restore_dataset(&app, system).await;
+    Ok(())
+}
+
+/// The data set stored for `system` (the last one recorded or imported for it), into the lab if the
+/// page still shows that system and has no data set.
+#[cfg(target_arch = "wasm32")]
+pub(crate) async fn restore_dataset(
+    app: &std::rc::Rc<std::cell::RefCell<app::App>>,
+    system: lab_core::systems::System,
+) {
     if let Ok(Some(csv)) = storage::load_big(&format!("dataset/{}", system.id())).await {
         let mut a = app.borrow_mut();
-        if a.lab.dataset().is_none() && a.lab.import_dataset(&csv).is_ok() {
+        if a.lab.setup().system == system && a.lab.dataset().is_none() && a.lab.import_dataset(&csv).is_ok() {
             a.dataset_changed(false);
             dom::set_data("restoredDataset", "1");
         }
     }
-    Ok(())
 }
 
 /// A parameter of the page's query string (`?name=value`), if present.

@@ -240,6 +240,15 @@ impl App {
                 RigResponse::Notice { message } => say("realrig-reason", &message),
                 RigResponse::Error { message } => {
                     let was = self.rig.running;
+                    // The rows live in the worker until its run ends normally; a worker that failed
+                    // mid-run takes them with it — say so rather than leave the data set silently unchanged.
+                    let lost = self.rig.status.as_ref().map_or(0, |s| s.recorded);
+                    if was && lost > 0 {
+                        say(
+                            "realrig-recorded",
+                            &format!("the recording of {lost} samples was lost with the rig worker (the data set is unchanged)"),
+                        );
+                    }
                     self.rig_stopped(
                         "error",
                         &format!(

@@ -378,18 +378,27 @@ pub(crate) fn train_workers() -> u32 {
     }
 }
 
-/// The training settings of the Learn pane as a partial configuration (JSON).
-pub(crate) fn train_settings_json() -> String {
+/// A whole number in `lo..=hi` typed into a number field, or what is wrong with it (a typed `1e5`,
+/// `2.5` or `-3` is refused with the field's name, not replaced by a default).
+pub(crate) fn whole_number_in(field: &str, text: &str, lo: u64, hi: u64) -> Result<u64, String> {
+    match text.trim().parse::<u64>() {
+        Ok(n) if (lo..=hi).contains(&n) => Ok(n),
+        _ => Err(format!("{field} must be a whole number from {lo} to {hi}, found `{}`", text.trim())),
+    }
+}
+
+/// The training settings of the Learn pane as a partial configuration (JSON), or what is wrong with them.
+pub(crate) fn train_settings_json() -> Result<String, String> {
     let width: usize = select_value("sel-width").parse().unwrap_or(64);
     let depth: usize = select_value("sel-depth").parse().unwrap_or(2).clamp(1, 4);
     let act = select_value("sel-act");
-    let steps: u64 = input_value("inp-steps").parse().unwrap_or(4000).clamp(10, 200_000);
+    let steps = whole_number_in("steps", &input_value("inp-steps"), 10, 200_000)?;
     let hidden = vec![width; depth];
-    serde_json::json!({
+    Ok(serde_json::json!({
         "architecture": { "hidden": hidden, "activation": if act == "tanh" { "tanh" } else { "softplus" } },
         "steps": steps,
     })
-    .to_string()
+    .to_string())
 }
 
 fn wire_learning(app: &Shared) -> Result<(), String> {
@@ -420,7 +429,7 @@ fn wire_learning(app: &Shared) -> Result<(), String> {
     let a = Rc::clone(app);
     listen_id("btn-train", "click", move |_e: web_sys::Event| {
         let mut app = a.borrow_mut();
-        if let Err(e) = app.start_training(&train_settings_json()) {
+        if let Err(e) = train_settings_json().and_then(|settings| app.start_training(&settings)) {
             app.notify(&e);
         }
     })?;
@@ -491,8 +500,8 @@ fn wire_learning(app: &Shared) -> Result<(), String> {
     let a = Rc::clone(app);
     listen_id("btn-trials", "click", move |_e: web_sys::Event| {
         let mut app = a.borrow_mut();
-        let n: u32 = input_value("inp-trials").parse().unwrap_or(30).clamp(1, 100);
-        if let Err(e) = app.start_trials(n) {
+        let n = whole_number_in("trials", &input_value("inp-trials"), 1, 100);
+        if let Err(e) = n.and_then(|n| app.start_trials(n as u32)) {
             app.notify(&e);
         }
     })?;
@@ -859,6 +868,11 @@ pub fn start_animation(app: Shared) {
     let cell2 = Rc::clone(&cell);
     *cell.borrow_mut() = Some(Closure::new(move |now: f64| {
         app.borrow_mut().frame(now);
+        let restore = app.borrow_mut().restore_dataset.take();
+        if let Some(system) = restore {
+            let app = Rc::clone(&app);
+            wasm_bindgen_futures::spawn_local(async move { crate::restore_dataset(&app, system).await });
+        }
         if let Some(cb) = cell2.borrow().as_ref() {
             request_frame(cb);
         }

@@ -264,6 +264,18 @@ fn check_config(c: &TrainConfig) -> Result<(), DelanError> {
     if !(0.0..=0.9).contains(&c.split.test_fraction) {
         return Err(DelanError::new("split.test_fraction", "must be in [0, 0.9]"));
     }
+    // A factor of 1 or less calls every step after the warm-up a divergence; a back-off of 0 freezes
+    // the run and a negative one turns the learning rate round (the loss then climbs).
+    let r = &c.recovery;
+    if !(r.blowup_factor.is_finite() && r.blowup_factor > 1.0) {
+        return Err(DelanError::new(
+            "recovery.blowup_factor",
+            format!("must be a number above 1, found {}", r.blowup_factor),
+        ));
+    }
+    if !(r.backoff > 0.0 && r.backoff <= 1.0) {
+        return Err(DelanError::new("recovery.backoff", format!("must be in (0, 1], found {}", r.backoff)));
+    }
     Ok(())
 }
 

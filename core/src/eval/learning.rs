@@ -19,7 +19,7 @@ use crate::delan::train::{Executor, Progress, Trainer};
 use crate::delan::DelanModel;
 use crate::eval::preprocess::apply_zero_phase;
 use crate::sensor;
-use crate::sim::{PlantConfig, CONTROL_PERIOD_S};
+use crate::sim::PlantConfig;
 use crate::systems::System;
 use alloc::format;
 use alloc::string::String;
@@ -113,10 +113,13 @@ pub fn training_data(
     apply_zero_phase(&mut out, motor, pre.derivative_cutoff_rad_s)?;
     let mut note = format!("derivatives=zero-phase cutoff_rad_s={}", pre.derivative_cutoff_rad_s);
     if pre.filter_torque && out.samples.len() > 1 {
+        // The data's own time step, as the derivatives had it (`apply_zero_phase` checked that it is
+        // uniform): a recording at another rate than the lab's 500 Hz gets the same filter too.
+        let dt = crate::eval::preprocess::uniform_step_s(&out.samples);
         for j in 0..2 {
             let tau: Vec<f64> = out.samples.iter().map(|s| s.tau[j]).collect();
-            let once = sensor::zero_phase_lowpass(&tau, pre.derivative_cutoff_rad_s, CONTROL_PERIOD_S);
-            let twice = sensor::zero_phase_lowpass(&once, pre.derivative_cutoff_rad_s, CONTROL_PERIOD_S);
+            let once = sensor::zero_phase_lowpass(&tau, pre.derivative_cutoff_rad_s, dt);
+            let twice = sensor::zero_phase_lowpass(&once, pre.derivative_cutoff_rad_s, dt);
             for (s, v) in out.samples.iter_mut().zip(twice) {
                 s.tau[j] = v;
             }

@@ -9,6 +9,16 @@ use crate::systems::MotorModel;
 use alloc::format;
 use alloc::vec::Vec;
 
+/// The mean time step of `samples` (s): what the zero-phase filters take as the sampling period of a
+/// uniformly sampled recording (0 for fewer than two samples).
+pub fn uniform_step_s(samples: &[crate::dataset::Sample<2>]) -> f64 {
+    let n = samples.len();
+    if n < 2 {
+        return 0.0;
+    }
+    (samples[n - 1].t - samples[0].t) / (n - 1) as f64
+}
+
 /// Recompute a recorded data set's velocities and accelerations offline with the zero-phase filter
 /// ([`sensor::zero_phase_derivatives`] at `cutoff_rad_s`) from its positions, and its motor forces from
 /// the `voltage_applied` column with those velocities, `τ = [a V − b q̇_a, 0]`.
@@ -17,7 +27,7 @@ pub fn apply_zero_phase(dataset: &mut Dataset<2>, motor: &MotorModel, cutoff_rad
     if n < 2 {
         return Ok(());
     }
-    let dt = (dataset.samples[n - 1].t - dataset.samples[0].t) / (n - 1) as f64;
+    let dt = uniform_step_s(&dataset.samples);
     for (i, w) in dataset.samples.windows(2).enumerate() {
         let step = w[1].t - w[0].t;
         if !(dt > 0.0) || (step - dt).abs() > 1e-6 * dt.max(1e-9) + 1e-9 {
@@ -36,6 +46,19 @@ pub fn apply_zero_phase(dataset: &mut Dataset<2>, motor: &MotorModel, cutoff_rad
             message: "column needed to recompute the motor force".into(),
         })?
         .to_vec();
+    // A cell that was not a number (read as NaN, the data set's rule for extra columns) would become
+    // a NaN force, and the force filter downstream would spread it over every sample.
+    if let Some(k) = volts.iter().position(|v| !v.is_finite()) {
+        return Err(DatasetError {
+            line: 0,
+            column: Some(columns::VOLTAGE_APPLIED.into()),
+            message: format!(
+                "sample {} has no usable voltage (`{}`): the motor force cannot be recomputed",
+                k + 1,
+                volts[k]
+            ),
+        });
+    }
     for j in 0..2 {
         let q: Vec<f64> = dataset.samples.iter().map(|s| s.q[j]).collect();
         let (dq, ddq) = sensor::zero_phase_derivatives(&q, cutoff_rad_s, dt);

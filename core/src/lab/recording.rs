@@ -46,9 +46,20 @@ impl Lab {
         Some(crate::eval::learning::prepare_or_keep(data, &self.setup.plant.model.motor()).0)
     }
 
-    /// Import a data set (CSV text in the dataset format); the error names line and column.
+    /// Import a data set (CSV text in the dataset format); the error names line and column. A data set
+    /// that says it is of the other system (its `# system=` comment) is refused: its motor, energy
+    /// target and joints are not this system's (a data set without the comment is taken as this
+    /// system's).
     pub fn import_dataset(&mut self, csv: &str) -> Result<usize, LabError> {
         let data = Dataset::<2>::from_csv(csv).map_err(|e| LabError::BadInput(e.to_string()))?;
+        if let Some(other) = dataset_system(&data).filter(|s| *s != self.setup.system) {
+            return Err(LabError::BadInput(format!(
+                "the data set is of the {} (its `# system={}` comment), not the {}: switch the system first",
+                other.display_name(),
+                other.id(),
+                self.setup.system.display_name()
+            )));
+        }
         if data.len() < 10 {
             return Err(LabError::BadInput(format!("the data set has {} samples; at least 10 are needed", data.len())));
         }
@@ -56,4 +67,9 @@ impl Lab {
         self.dataset = Some(data);
         Ok(n)
     }
+}
+
+/// The system a data set says it is of (its `# system=furuta|cartpole` comment), if it says.
+pub(super) fn dataset_system(data: &Dataset<2>) -> Option<System> {
+    data.comments.iter().find_map(|c| c.strip_prefix("system=").and_then(|s| System::from_id(s.trim())))
 }

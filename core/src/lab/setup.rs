@@ -196,7 +196,9 @@ impl Lab {
     pub fn apply_setup(&mut self, setup: Setup) -> Result<Option<String>, LabError> {
         setup.validate()?;
         let learned = core::mem::take(&mut self.learned);
-        let dataset = self.dataset.take();
+        // The data set belongs to its system: another system's motor and energy target would train a
+        // wrong model from it (the page keeps one stored data set per system).
+        let dataset = self.dataset.take().filter(|_| setup.system == self.setup.system);
         let (running, speed) = (self.running, self.speed);
         let mut next = Self::with_setup(setup.clone())?;
         next.learned = learned;

@@ -174,4 +174,25 @@ lab_testkit::lab_test! {
         let e = lab.import_dataset("t,q0,q1,dq0,dq1,ddq0,ddq1,tau0,tau1\n0,0,0,x,0,0,0,0,0\n").unwrap_err();
         assert!(e.to_string().contains("line 2, column `dq0`"), "{e}");
     }
+
+    /// A Cartpole data set imported on the Furuta page, or kept across a switch of system, trained a
+    /// DeLaN with the wrong motor, energy target and joints (and the page stored it as the Furuta's).
+    fn regression_a_data_set_stays_with_its_system() {
+        let rows: String = (0..20).map(|i| format!("{},0,0,0,0,0,0,0,0\n", f64::from(i) * 0.002)).collect();
+        let csv = |system: &str| format!("# system={system}\nt,q0,q1,dq0,dq1,ddq0,ddq1,tau0,tau1\n{rows}");
+        let mut lab = Lab::new();
+        assert_eq!(lab.setup().system, System::Furuta);
+        let e = lab.import_dataset(&csv("cartpole")).unwrap_err();
+        assert!(e.to_string().contains("cartpole") && e.to_string().contains("switch the system"), "{e}");
+        assert!(lab.dataset().is_none());
+        assert_eq!(lab.import_dataset(&csv("furuta")).unwrap(), 20);
+        // Another setting keeps it; another system does not.
+        let mut s = lab.setup().clone();
+        s.seed += 1;
+        lab.apply_setup(s).unwrap();
+        assert!(lab.dataset().is_some(), "the same system keeps its data");
+        lab.set_system(System::Cartpole).unwrap();
+        assert!(lab.dataset().is_none(), "the Furuta's data are not the Cartpole's");
+        assert_eq!(lab.import_dataset(&csv("cartpole")).unwrap(), 20);
+    }
 }

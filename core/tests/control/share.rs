@@ -49,11 +49,32 @@ fn hostile_fragments_are_rejected_with_the_key() {
     assert!(e.to_string().contains("expected a number"), "{e}");
     assert!(from_fragment("inner.gain=NaN", &d).is_err());
     assert!(from_fragment("inner.gain=1e999", &d).is_err());
-    assert!(from_fragment("inner.steps=-4", &d).is_err(), "u32 cannot be negative");
+    // A whole-number setting's error names its key (serde's alone did not).
+    for bad in ["inner.steps=-4", "inner.steps=2.5"] {
+        let e = from_fragment(bad, &d).unwrap_err();
+        assert!(e.to_string().contains("inner.steps") && e.to_string().contains("whole number"), "{bad}: {e}");
+    }
+    assert_eq!(from_fragment("inner.steps=12", &d).unwrap().inner.steps, 12);
     assert!(from_fragment("inner=3", &d).is_err());
     assert!(from_fragment("pair.7=1", &d).is_err());
     assert!(from_fragment("inner.on=yes", &d).is_err());
     assert!(from_fragment("%zz=1", &d).is_err());
     assert!(from_fragment(&"a=1&".repeat(3000), &d).is_err());
     assert!(from_fragment("noequals", &d).is_err());
+}
+
+/// A settings file (`lab_core::patch`, every `--params`/`--gains`/`--config` file) with `2.5` or `-1` for a
+/// whole-number field was refused by serde without the field's path (`invalid type: floating point
+/// 2.5, expected u32`); the error now names it.
+#[test]
+fn regression_a_settings_file_names_a_whole_number_field_it_refuses() {
+    let d = defaults();
+    for bad in [r#"{"inner": {"steps": 2.5}}"#, r#"{"inner": {"steps": -1}}"#] {
+        let e = lab_core::patch::load_over(&d, bad).unwrap_err();
+        assert_eq!(e.field, "inner.steps", "{bad}: {e}");
+        assert!(e.message.contains("whole number"), "{bad}: {e}");
+    }
+    assert_eq!(lab_core::patch::load_over(&d, r#"{"inner": {"steps": 7, "gain": 2}}"#).unwrap().inner.steps, 7);
+    // A float field still takes a whole number.
+    assert_eq!(lab_core::patch::load_over(&d, r#"{"inner": {"gain": 2}}"#).unwrap().inner.gain, 2.0);
 }

@@ -9,7 +9,7 @@ use lab_core::delan::config::{JointFeature, TrainConfig};
 use lab_core::delan::file::DelanFile;
 use lab_core::delan::train::{Serial, Trainer};
 use lab_core::lab::{Lab, Setup};
-use lab_core::systems::System;
+use lab_core::systems::{AnalyticModel, System};
 
 fn small_config(seed: u64) -> TrainConfig {
     let mut c = TrainConfig { steps: 50, seed, batch_size: 64, ..TrainConfig::default() };
@@ -111,6 +111,35 @@ lab_testkit::lab_test! {
         let e = Trainer::<f32, 2>::new(&small_config(1), &d, None).unwrap_err();
         assert_eq!(e.field, "data: sample 17 column dq0", "{e}");
         assert!(Trainer::<f64, 2>::new(&small_config(1), &d, None).is_ok(), "f64 takes it");
+        // The divergence guard's settings: a blow-up factor of 1 or less called every step a
+        // divergence, a back-off of 0 froze the run and a negative one turned the learning rate round.
+        for (blowup, backoff, field) in
+            [(1.0, 0.3, "recovery.blowup_factor"), (f64::NAN, 0.3, "recovery.blowup_factor"), (20.0, 0.0, "recovery.backoff"), (20.0, -0.3, "recovery.backoff"), (20.0, 1.5, "recovery.backoff")]
+        {
+            let mut c = small_config(1);
+            c.recovery.blowup_factor = blowup;
+            c.recovery.backoff = backoff;
+            assert_eq!(Trainer::<f32, 2>::new(&c, &data, None).unwrap_err().field, field, "{blowup} {backoff}");
+        }
+    }
+
+    /// One bad cell in `voltage_applied` (read as NaN, the data set's rule for extra columns) became a
+    /// NaN force that the force low-pass spread over every sample; the preparation now refuses it,
+    /// naming the column and the sample.
+    fn regression_a_bad_voltage_cell_is_named_not_spread_over_the_data() {
+        let data = delan_common::furuta_exploration(1.0, 1, 5e-4);
+        let motor = AnalyticModel::default_for(System::Furuta).motor();
+        let mut d = data.clone();
+        d.extras = vec![lab_core::dataset::ExtraColumn {
+            name: lab_core::dataset::columns::VOLTAGE_APPLIED.into(),
+            values: (0..d.samples.len()).map(|k| if k == 41 { f64::NAN } else { 0.5 }).collect(),
+        }];
+        let e = lab_core::eval::learning::training_data(&d, &motor, &Default::default()).unwrap_err();
+        assert_eq!(e.column.as_deref(), Some("voltage_applied"), "{e}");
+        assert!(e.to_string().contains("sample 42"), "{e}");
+        let (kept, how) = lab_core::eval::learning::prepare_or_keep(&d, &motor);
+        assert!(how.note().is_some_and(|n| n.contains("sample 42")), "said, not silent");
+        assert!(kept.samples.iter().all(|s| s.tau.iter().all(|v| v.is_finite())), "the recorded forces kept");
     }
 
     fn regression_a_non_finite_loss_summary_does_not_make_the_file_unreadable() {

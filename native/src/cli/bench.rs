@@ -80,8 +80,8 @@ fn best_of_five(reps: usize, mut run: impl FnMut(usize) -> f32) -> f64 {
 
 /// `bench --products ROWS`: each product of the paper-sized network's step alone, `f32`.
 fn time_products(isa: Isa, rows: usize, json: bool) -> CliResult {
-    if rows == 0 {
-        return Err(CliError::Usage("--products: ROWS must be positive".into()));
+    if rows == 0 || rows > MAX_PRODUCT_ROWS {
+        return Err(CliError::Usage(format!("--products {rows}: ROWS must be 1…{MAX_PRODUCT_ROWS}")));
     }
     let mut out = Vec::new();
     for shape in product_shapes(rows) {
@@ -122,6 +122,12 @@ fn time_products(isa: Isa, rows: usize, json: bool) -> CliResult {
 
 /// The largest `--samples`.
 const MAX_SAMPLES: usize = 2_000_000;
+/// The largest `--steps` (each timed step keeps its time: 80 MB here, ≈ 20 min of training).
+const MAX_STEPS: u64 = 10_000_000;
+/// The largest `--evals` (≈ 10 s at 1 µs an evaluation).
+const MAX_EVALS: usize = 10_000_000;
+/// The largest `--products` row count (each product's operands ≈ 100 MB at this size).
+const MAX_PRODUCT_ROWS: usize = 100_000;
 
 /// Run `bench`.
 pub fn run(args: Args) -> CliResult {
@@ -133,8 +139,11 @@ pub fn run(args: Args) -> CliResult {
         }
         kernels::set_isa_limit(Some(isa));
     }
-    if args.steps == 0 || args.evals == 0 {
-        return Err(CliError::Usage("--steps and --evals must be positive".into()));
+    if args.steps == 0 || args.steps > MAX_STEPS {
+        return Err(CliError::Usage(format!("--steps {}: must be 1…{MAX_STEPS}", args.steps)));
+    }
+    if args.evals == 0 || args.evals > MAX_EVALS {
+        return Err(CliError::Usage(format!("--evals {}: must be 1…{MAX_EVALS}", args.evals)));
     }
     let isa = kernels::best();
     if let Some(rows) = args.products {

@@ -1,6 +1,6 @@
 //! `lab-native collect`: exploration data for learning, as in the paper (`lab_core::collect`).
 
-use super::common::{load_config, parse_mode, parse_system};
+use super::common::{load_config, parse_mode, parse_system, refuse_overwriting_inputs};
 use crate::error::{CliError, CliResult};
 use lab_core::collect::{ExplorationConfig, Explorer};
 use lab_core::sim::PlantMode;
@@ -40,6 +40,7 @@ pub struct Args {
 
 /// Run `collect`.
 pub fn run(args: Args) -> CliResult {
+    refuse_overwriting_inputs(("--out", &args.out), &[("--params", args.params.as_deref())])?;
     let plant = load_config(args.system, args.plant, args.params.as_deref())?;
     let mut config = ExplorationConfig { seed: args.seed, ..ExplorationConfig::for_system(args.system) };
     if let Some(d) = args.duration {

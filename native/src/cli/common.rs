@@ -54,6 +54,13 @@ pub fn load_config(system: System, mode: PlantMode, params: Option<&Path>) -> Cl
     Ok(config)
 }
 
+/// Most swing-up trials one run takes (`--trials`; `lab_core::eval::table1` has the same limit).
+pub const MAX_TRIALS: u32 = 100_000;
+
+/// Most seeds one run takes (`--seeds`): each is a recording, a training and its trials (seconds to
+/// minutes), so more is a typo — and a range is collected before the first seed runs.
+pub const MAX_SEEDS: u64 = 10_000;
+
 /// Most training threads a command takes (`--threads`): far above any useful count on the machines
 /// the lab runs on, low enough that a typo does not start a hundred thousand threads.
 pub const MAX_THREADS: usize = 64;
@@ -64,4 +71,26 @@ pub fn parse_threads(s: &str) -> Result<usize, String> {
         Ok(n) if (1..=MAX_THREADS).contains(&n) => Ok(n),
         _ => Err(format!("expected a whole number of threads in 1..={MAX_THREADS}, found `{s}`")),
     }
+}
+
+/// `path` and `other` are one file (the same name, or the same file once both are resolved).
+pub fn same_file(path: &Path, other: &Path) -> bool {
+    path == other || matches!((std::fs::canonicalize(path), std::fs::canonicalize(other)), (Ok(x), Ok(y)) if x == y)
+}
+
+/// An output (`--out` and the like) must not be one of the run's inputs: writing it would destroy the
+/// input the run read. `inputs` are `(option, path)`; the error names both options.
+pub fn refuse_overwriting_inputs(output: (&str, &Path), inputs: &[(&str, Option<&Path>)]) -> CliResult {
+    let (out_name, out) = output;
+    for (name, p) in inputs {
+        if let Some(p) = p {
+            if same_file(out, p) {
+                return Err(CliError::Usage(format!(
+                    "{out_name} {} is also {name}: it would overwrite its own input",
+                    out.display()
+                )));
+            }
+        }
+    }
+    Ok(())
 }

@@ -114,10 +114,11 @@ impl Drop for Link {
 /// Run `emulate`.
 pub fn run(args: Args) -> CliResult {
     let duration = match args.duration {
-        Some(d) if !(d.is_finite() && d > 0.0) => {
-            return Err(CliError::Usage(format!("--duration must be a positive number of seconds, got {d}")))
-        }
-        Some(d) => Some(Duration::from_secs_f64(d)),
+        // `try_from_secs_f64` refuses what a `Duration` cannot hold (above ≈ 5.8e11 years) instead of panicking.
+        Some(d) => match Duration::try_from_secs_f64(d) {
+            Ok(t) if d > 0.0 => Some(t),
+            _ => return Err(CliError::Usage(format!("--duration must be a positive number of seconds, got {d}"))),
+        },
         None => None,
     };
     if args.watchdog_periods == 0 {

@@ -3,7 +3,7 @@
 //! quality gate — and, with `--trials`, swing up with the learned model. `--seeds` repeats it over
 //! seeds of data and initialisation and prints the spread (the benchmark of `cargo xtask bench`).
 
-use super::common::{parse_mode, parse_system};
+use super::common::{parse_mode, parse_system, MAX_SEEDS, MAX_TRIALS};
 use super::delan_io::write_text;
 use crate::error::{CliError, CliResult};
 use crate::threads::Threads;
@@ -97,9 +97,19 @@ fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
         if b <= a {
             return Err(format!("--seeds {s}: empty range"));
         }
+        if b - a > MAX_SEEDS {
+            return Err(format!("--seeds {s}: {} seeds, at most {MAX_SEEDS}", b - a));
+        }
         return Ok((a..b).collect());
     }
-    s.split(',').map(|x| x.trim().parse::<u64>().map_err(|_| format!("--seeds: bad seed `{x}`"))).collect()
+    let seeds: Vec<u64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<u64>().map_err(|_| format!("--seeds: bad seed `{x}`")))
+        .collect::<Result<_, _>>()?;
+    if seeds.len() as u64 > MAX_SEEDS {
+        return Err(format!("--seeds: {} seeds, at most {MAX_SEEDS}", seeds.len()));
+    }
+    Ok(seeds)
 }
 
 /// Run the loop once.
@@ -197,6 +207,9 @@ struct Summary {
 pub fn run(args: Args) -> CliResult {
     if !(args.record_s.is_finite() && args.record_s >= 2.0) {
         return Err(CliError::Usage(format!("--record-s must be at least 2 s, got {}", args.record_s)));
+    }
+    if args.trials > MAX_TRIALS {
+        return Err(CliError::Usage(format!("--trials must be 0…{MAX_TRIALS}, got {}", args.trials)));
     }
     let seeds = match &args.seeds {
         Some(s) => parse_seeds(s).map_err(CliError::Usage)?,

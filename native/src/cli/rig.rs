@@ -119,12 +119,21 @@ fn rig_gains(system: System, args: &RigArgs, gains_text: Option<&str>) -> CliRes
     gains.safety = SafetyConfig::for_model(&AnalyticModel::default_for(system));
     let cutoff = SensorConfig::for_system(system).velocity_cutoff_rad_s;
     gains.feedback = FeedbackSettings::for_rig(Some(cutoff), CONTROL_PERIOD_S, true);
+    let amp = AnalyticModel::default_for(system).motor().voltage_limit_v;
     if let (Some(path), Some(text)) = (&args.gains, gains_text) {
         gains = ControlGains::from_json_patch(&gains, text)
             .map_err(|e| CliError::BadFile { path: path.clone(), message: e.to_string() })?;
+        // The gains file may lower the limit, never raise it above the amplifier's (as `--voltage-limit`):
+        // the host clamps to the bridge's announced limit only, which a third-party bridge may set higher.
+        let v = gains.safety.voltage_limit_v;
+        if v > amp {
+            return Err(CliError::BadFile {
+                path: path.clone(),
+                message: format!("safety.voltage_limit_v: {v} V is above the {} amplifier's {amp} V", system.id()),
+            });
+        }
     }
     if let Some(v) = args.voltage_limit {
-        let amp = AnalyticModel::default_for(system).motor().voltage_limit_v;
         if !(v.is_finite() && v > 0.0 && v <= amp) {
             return Err(CliError::Usage(format!("--voltage-limit must be in (0, {amp}] V, got {v}")));
         }

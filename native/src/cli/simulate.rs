@@ -1,6 +1,6 @@
 //! `lab-native simulate`: write a simulated trajectory in the dataset format.
 
-use super::common::{load_config, parse_init, parse_mode, parse_system};
+use super::common::{load_config, parse_init, parse_mode, parse_system, refuse_overwriting_inputs};
 use crate::error::{CliError, CliResult};
 use lab_core::control::safety::SafetyConfig;
 use lab_core::control::{ControlGains, SafeController};
@@ -85,6 +85,7 @@ pub struct Args {
 
 /// Run `simulate`.
 pub fn run(args: Args) -> CliResult {
+    refuse_overwriting_inputs(("--out", &args.out), &[("--params", args.params.as_deref())])?;
     if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= MAX_DURATION_S) {
         return Err(CliError::Usage(format!(
             "--duration must be a number of seconds in (0, {MAX_DURATION_S}], got {}",
@@ -169,6 +170,16 @@ pub fn run(args: Args) -> CliResult {
         };
         let sample = plant.step(command);
         let (row, mut extras) = sample.to_dataset(which);
+        // An initial state far outside the plant's range (`--init 0,0,1e200,0`) overflows within a
+        // step or two: refused, with nothing written (the output is committed only at the end).
+        let finite = [row.t].iter().chain(&row.q).chain(&row.dq).chain(&row.ddq).chain(&row.tau).all(|v| v.is_finite());
+        if !finite {
+            return Err(CliError::Usage(format!(
+                "the simulation left the finite numbers at t = {:.3} s (q {:?}, q̇ {:?}): --init is far outside \
+                 what the plant can simulate",
+                row.t, row.q, row.dq
+            )));
+        }
         extras.push(mode_code);
         if zero_phase {
             recording.samples.push(row);

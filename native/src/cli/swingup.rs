@@ -1,6 +1,6 @@
 //! `lab-native swingup`: swing-up-and-balance trials on the simulated rig (the paper's Table I).
 
-use super::common::{load_config, parse_mode, parse_system};
+use super::common::{load_config, parse_mode, parse_system, MAX_TRIALS};
 use super::model_file::{load_model, parse_model_spec, ModelSpec, Rejected};
 use crate::error::{CliError, CliResult};
 use crate::plot::{Figure, Panel, Series, Style};
@@ -13,9 +13,6 @@ use lab_core::sim::PlantMode;
 use lab_core::systems::System;
 use serde_json::json;
 use std::path::{Path, PathBuf};
-
-/// Most trials one run accepts.
-const MAX_TRIALS: u32 = 100_000;
 
 /// Arguments of `swingup`.
 #[derive(Debug, clap::Args)]

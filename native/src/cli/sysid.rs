@@ -2,7 +2,7 @@
 //! friction of the known structure to a recorded data set, print the fit report and write the model
 //! file.
 
-use super::common::parse_system;
+use super::common::{parse_system, refuse_overwriting_inputs};
 use crate::error::{CliError, CliResult};
 use lab_core::dataset::Dataset;
 use lab_core::sim::{PlantConfig, PlantMode};
@@ -101,6 +101,7 @@ fn plant_of(path: &Path, data: &Dataset<2>, system: System) -> CliResult<Option<
 
 /// Run `sysid`.
 pub fn run(args: Args) -> CliResult {
+    refuse_overwriting_inputs(("--out", &args.out), &[("--data", Some(args.data.as_path()))])?;
     let text = crate::files::read_text(&args.data, crate::files::DATA_FILE_LIMIT)?;
     let data = Dataset::<2>::from_csv(&text)
         .map_err(|e| CliError::BadFile { path: args.data.clone(), message: e.to_string() })?;

@@ -9,7 +9,7 @@
 mod report;
 mod seeds;
 
-use super::common::{parse_mode, parse_system};
+use super::common::{parse_mode, parse_system, MAX_SEEDS};
 use crate::error::{CliError, CliResult};
 use crate::plot::{BarFigure, BarPanel, BarSeries, Figure, Panel, Series, Style};
 use crate::threads::Threads;
@@ -127,8 +127,8 @@ pub fn run(args: Args) -> CliResult {
         return Err(CliError::Usage("--rig-only needs --plant rig".into()));
     }
     if let Some(n) = args.seeds {
-        if n == 0 {
-            return Err(CliError::Usage("--seeds must be at least 1".into()));
+        if n == 0 || n > MAX_SEEDS {
+            return Err(CliError::Usage(format!("--seeds must be 1…{MAX_SEEDS}, got {n}")));
         }
         return seeds::run(n, args.threads, args.json, |seed| config_of(&args, seed));
     }

@@ -1,5 +1,6 @@
 //! `lab-native train`: train a DeLaN model on a data set (2 DoF) and write the model file.
 
+use super::common::{refuse_overwriting_inputs, same_file};
 use super::delan_io::{read_config, read_dataset, read_text, system_of, write_text};
 use crate::error::{CliError, CliResult};
 use crate::threads::Threads;
@@ -76,37 +77,18 @@ pub fn run(args: Args) -> CliResult {
     }
 }
 
-/// `--out` must not overwrite an input of the same run.
+/// `--out` and `--checkpoint` must not overwrite an input of the same run, nor each other.
 fn check_outputs(args: &Args) -> CliResult {
-    let same = |a: &std::path::Path, b: &std::path::Path| {
-        a == b || matches!((std::fs::canonicalize(a), std::fs::canonicalize(b)), (Ok(x), Ok(y)) if x == y)
-    };
     let inputs = [
-        ("--data", Some(&args.data)),
-        ("--test", args.test.as_ref()),
-        ("--config", args.config.as_ref()),
-        ("--resume", args.resume.as_ref()),
+        ("--data", Some(args.data.as_path())),
+        ("--test", args.test.as_deref()),
+        ("--config", args.config.as_deref()),
+        ("--resume", args.resume.as_deref()),
     ];
-    for (name, p) in inputs {
-        if let Some(p) = p {
-            if same(&args.out, p) {
-                return Err(CliError::Usage(format!(
-                    "--out {} is also {name}: it would overwrite its own input",
-                    args.out.display()
-                )));
-            }
-            if let Some(cp) = &args.checkpoint {
-                if same(cp, p) {
-                    return Err(CliError::Usage(format!(
-                        "--checkpoint {} is also {name}: it would overwrite its own input",
-                        cp.display()
-                    )));
-                }
-            }
-        }
-    }
+    refuse_overwriting_inputs(("--out", &args.out), &inputs)?;
     if let Some(cp) = &args.checkpoint {
-        if same(cp, &args.out) {
+        refuse_overwriting_inputs(("--checkpoint", cp), &inputs)?;
+        if same_file(cp, &args.out) {
             return Err(CliError::Usage(format!("--checkpoint and --out are the same file ({})", cp.display())));
         }
     }
@@ -148,12 +130,14 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
             keys.iter().any(|k| k == "energy_clamp"),
         );
     }
-    if system.is_none() && args.resume.is_none() && !keys.iter().any(|k| k == "energy_clamp") {
+    // `{"energy_clamp": {}}` names the key but leaves the energy at 0: not an E*.
+    let clamp_given = keys.iter().any(|k| k == "energy_clamp") && config.energy_clamp.energy_j > 0.0;
+    if system.is_none() && args.resume.is_none() && !clamp_given {
         // Without E* the model's upright energy is 0 and the swing-up law has nothing to aim at.
         return Err(CliError::Usage(format!(
             "{}: the data do not say which system they are of (no `# system=furuta|cartpole` comment) and no \
-             --config sets `energy_clamp`: a model for control needs its upright energy E*. Add the comment to \
-             the data or `\"energy_clamp\": {{\"energy_j\": …}}` to a --config file",
+             --config sets `energy_clamp.energy_j` above 0: a model for control needs its upright energy E*. Add \
+             the comment to the data or `\"energy_clamp\": {{\"energy_j\": …}}` to a --config file",
             args.data.display()
         )));
     }
@@ -163,9 +147,26 @@ fn run_in<R: lab_core::delan::Real>(args: Args) -> CliResult {
     if let Some(s) = args.seed {
         config.seed = s;
     }
-    let cfg_err = |e: lab_core::delan::DelanError| match &args.config {
-        Some(p) => CliError::BadFile { path: p.clone(), message: e.to_string() },
-        None => CliError::Usage(e.to_string()),
+    // The trainer's errors about the data name the data file (`data: sample 5 column tau0: …` is about
+    // `--data`, `test data: …` about `--test`); the rest are the configuration's.
+    let cfg_err = |e: lab_core::delan::DelanError| {
+        let about = |prefix: &str| {
+            if e.field == prefix {
+                Some(e.message.clone())
+            } else {
+                e.field.strip_prefix(prefix).and_then(|r| r.strip_prefix(": ")).map(|r| format!("{r}: {}", e.message))
+            }
+        };
+        if let (Some(p), Some(message)) = (&args.test, about("test data")) {
+            return CliError::BadFile { path: p.clone(), message };
+        }
+        if let Some(message) = about("data") {
+            return CliError::BadFile { path: args.data.clone(), message };
+        }
+        match &args.config {
+            Some(p) => CliError::BadFile { path: p.clone(), message: e.to_string() },
+            None => CliError::Usage(e.to_string()),
+        }
     };
     let mut trainer = match &args.resume {
         Some(p) => {

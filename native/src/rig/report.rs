@@ -27,8 +27,12 @@ pub(super) fn finish(
     let mut outcome = outcome;
     let mut rows = None;
     let mut record_path = None;
+    // A failed flush or `fsync` of the recording is said whatever else ended the run (after a fault
+    // too, when the recording matters most): the exit code is the first failure's.
+    let mut record_error = None;
     if let Some(r) = recorder {
         if let Err(e) = r.finish() {
+            record_error = Some(e.to_string());
             if outcome.exit_code() == 0 {
                 outcome = Outcome::Recording(e.to_string());
             }
@@ -72,7 +76,7 @@ pub(super) fn finish(
                 "commands_sent": c.commands_sent, "bridge_cmd_missing": c.device_cmd_missing,
                 "bridge_cmd_late": c.device_cmd_late,
             },
-            "record": record_path, "rows": rows,
+            "record": record_path, "rows": rows, "record_error": record_error,
         });
         print_json_report(&v);
     } else {
@@ -102,8 +106,13 @@ pub(super) fn finish(
                 );
             }
         }
-        if let (Some(p), Some(n)) = (&record_path, rows) {
-            eprintln!("lab-native: recorded {n} rows to {p}");
+        match (&record_path, rows, &record_error) {
+            (Some(p), Some(n), None) => eprintln!("lab-native: recorded {n} rows to {p}"),
+            (Some(p), Some(n), Some(e)) => {
+                eprintln!("lab-native: the recording of {n} rows to {p} may be incomplete: {e}")
+            }
+            (_, _, Some(e)) => eprintln!("lab-native: the recording failed: {e}"),
+            _ => {}
         }
         if stop.sent {
             eprintln!(

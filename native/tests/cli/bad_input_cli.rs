@@ -175,6 +175,29 @@ fn bench_rejects_a_data_set_too_small_to_train_on() {
     assert!(err.contains("--samples 2000001: at most 2000000"), "{err}");
 }
 
+/// Counts too large to run ended in a panic ("capacity overflow") or an abort (an allocation of
+/// terabytes) before the first step — after a whole recording and training for `learn --trials` — and
+/// `emulate --duration 1e20` panicked in `Duration::from_secs_f64`. Each is now a usage error naming its
+/// option, before any work.
+#[test]
+fn regression_oversized_counts_are_usage_errors_not_panics() {
+    let cases: [(&[&str], &str); 8] = [
+        (&["learn", "--seeds", "0..18446744073709551615"], "at most 10000"),
+        (&["learn", "--seeds", "0..1000000000000"], "at most 10000"),
+        (&["learn", "--trials", "4294967295"], "--trials must be 0…100000"),
+        (&["table1", "--seeds", "18446744073709551615"], "--seeds must be 1…10000"),
+        (&["bench", "--steps", "18446744073709551615"], "--steps 18446744073709551615: must be 1…10000000"),
+        (&["bench", "--evals", "0"], "--evals 0: must be 1…10000000"),
+        (&["bench", "--products", "18446744073709551615"], "ROWS must be 1…100000"),
+        (&["emulate", "--system", "furuta", "--duration", "1e20"], "--duration must be a positive number"),
+    ];
+    for (args, want) in cases {
+        let (code, err) = fails(bin().args(args));
+        assert_eq!(code, Some(2), "{args:?}: {err}");
+        assert!(err.contains(want) && !err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
 #[test]
 fn regression_threads_are_bounded() {
     let (code, err) = fails(bin().args(["bench", "--threads", "100000"]));
@@ -200,4 +223,73 @@ fn regression_a_closed_output_pipe_ends_quietly_not_with_a_panic() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked"), "a panic on the closed pipe:\n{err}");
     assert_eq!(out.status.signal(), Some(libc::SIGPIPE), "ended by SIGPIPE ({:?}); stderr:\n{err}", out.status);
+}
+
+/// Found by reading the commands as a hostile user would (ninth stop): each input below was taken
+/// without a word and gave nonsense, or an error that blamed another file.
+#[test]
+fn regression_bad_inputs_are_refused_naming_the_file_or_option_they_are_about() {
+    let d = dir("ninth");
+    let data = d.join("furuta.csv");
+    ok(bin()
+        .args(["simulate", "--system", "furuta", "--controller", "swingup", "--duration", "1", "--out"])
+        .arg(&data));
+    let cfg = d.join("cfg.json");
+    std::fs::write(&cfg, r#"{"batch_size": 64}"#).unwrap();
+    // A data error named the --config file (`cfg.json: data: sample 5 column tau0: …`): now the data file.
+    let text = std::fs::read_to_string(&data).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let header = lines.iter().position(|l| l.starts_with("t,")).unwrap();
+    let cols: Vec<&str> = lines[header].split(',').collect();
+    let tau0 = cols.iter().position(|c| *c == "tau0").unwrap();
+    let mut cells: Vec<String> = lines[header + 5].split(',').map(str::to_string).collect();
+    cells[tau0] = "1e19".into();
+    lines[header + 5] = cells.join(",");
+    let bad = d.join("bad.csv");
+    std::fs::write(&bad, lines.join("\n") + "\n").unwrap();
+    let model = d.join("m.json");
+    let (code, err) = fails(
+        bin()
+            .args(["train", "--quiet", "--raw", "--data"])
+            .arg(&bad)
+            .arg("--config")
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&model),
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("bad.csv") && err.contains("sample 5 column tau0") && !err.contains("cfg.json"), "{err}");
+    // `{"energy_clamp": {}}` counted as an E* for data without a `# system=` comment.
+    let anon = d.join("anon.csv");
+    std::fs::write(&anon, text.lines().filter(|l| !l.starts_with('#')).collect::<Vec<_>>().join("\n") + "\n").unwrap();
+    let empty_clamp = d.join("clamp.json");
+    std::fs::write(&empty_clamp, r#"{"energy_clamp": {}}"#).unwrap();
+    let (code, err) = fails(
+        bin()
+            .args(["train", "--quiet", "--data"])
+            .arg(&anon)
+            .arg("--config")
+            .arg(&empty_clamp)
+            .arg("--out")
+            .arg(&model),
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("energy_clamp.energy_j"), "{err}");
+    // `sysid --out` the data file overwrote it.
+    let (code, err) = fails(bin().args(["sysid", "--system", "furuta", "--data"]).arg(&data).arg("--out").arg(&data));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("is also --data"), "{err}");
+    assert!(std::fs::read_to_string(&data).unwrap() == text, "the data are untouched");
+    // A recording shorter than a period was a header without data, exit 0.
+    let short = d.join("short.csv");
+    let (code, err) = fails(bin().args(["collect", "--system", "furuta", "--duration", "0.0009", "--out"]).arg(&short));
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("duration_s") && !short.exists(), "{err}");
+    // An initial state the plant cannot simulate wrote inf/NaN rows, exit 0.
+    let wild = d.join("wild.csv");
+    let (code, err) = fails(
+        bin().args(["simulate", "--system", "furuta", "--init", "0,0,1e200,0", "--duration", "1", "--out"]).arg(&wild),
+    );
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--init") && !wild.exists(), "{err}");
 }

@@ -576,6 +576,15 @@ fn input_errors_a_missing_port_and_a_wrong_device_get_their_exit_codes() {
     let (code, err) = run(&["--device", "/nonexistent/ttyACM7", "--voltage-limit", "20"]);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("--voltage-limit must be in (0, 10] V"), "{err}");
+    // Nor through the gains file (the host clamps to the bridge's announced limit only, which a
+    // third-party bridge may set above the amplifier's 10 V).
+    let gains_dir = Scratch::new("lab-rig", "gains-limit");
+    let gains = gains_dir.path("gains.json");
+    std::fs::write(&gains, r#"{"safety": {"voltage_limit_v": 24}}"#).unwrap();
+    let (code, err) =
+        run(&["--device", "/nonexistent/ttyACM7", "--system", "furuta", "--gains", gains.to_str().unwrap()]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("gains.json") && err.contains("safety.voltage_limit_v: 24 V is above"), "{err}");
     let (code, err) = run(&["--device", "/nonexistent/ttyACM7", "--model", "/nonexistent/model.json"]);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("/nonexistent/model.json"), "{err}");

@@ -287,6 +287,19 @@ impl<T: Transport> RigLoop<T> {
         }
     }
 
+    /// The port's readable side failed while its writable side may still work (Web Serial's
+    /// recoverable read errors: a buffer overrun, a framing, parity or break error end the read stream,
+    /// not the port): the safe command and Stop go out while they can, then the run ends as for a
+    /// disconnect (nothing more can be read). Where the port is gone too, the write fails quietly and
+    /// the bridge's watchdog makes it safe, as in [`on_disconnect`](Self::on_disconnect).
+    pub fn on_read_failed(&mut self, now_us: u64) -> Vec<RigResponse> {
+        if !self.done {
+            self.host.stop(HostStop::Safety("the port's read failed"), now_us, &mut self.out);
+            self.flush();
+        }
+        self.on_disconnect(now_us)
+    }
+
     /// The port closed or failed: nothing can be written (the bridge's watchdog makes it safe).
     pub fn on_disconnect(&mut self, now_us: u64) -> Vec<RigResponse> {
         self.gone = true;

@@ -156,6 +156,12 @@ fn on_bytes(bytes: &[u8]) {
     }
 }
 
+fn on_read_failed() {
+    let msgs = ACTIVE.with(|a| a.borrow_mut().as_mut().map(|act| act.lp.on_read_failed(now_us())).unwrap_or_default());
+    post(&msgs);
+    settle();
+}
+
 fn on_disconnect() {
     let msgs = ACTIVE.with(|a| a.borrow_mut().as_mut().map(|act| act.lp.on_disconnect(now_us())).unwrap_or_default());
     post(&msgs);
@@ -232,7 +238,15 @@ async fn read_serial(reader: JsValue) {
             Ok(p) => await_value(p).await,
             Err(e) => Err(e),
         };
-        let Ok(chunk) = chunk else { break };
+        let Ok(chunk) = chunk else {
+            // A rejected read (an overrun, framing, parity or break error, or the port lost): the safe
+            // frames while the writable side may still carry them, then the end of the run.
+            let done = ACTIVE.with(|a| a.borrow().as_ref().is_none_or(|act| act.lp.is_done()));
+            if !done {
+                on_read_failed();
+            }
+            return;
+        };
         if get(&chunk, "done").ok().and_then(|d| d.as_bool()).unwrap_or(true) {
             break;
         }

@@ -37,8 +37,8 @@ impl App {
                 set_data("recording", "done");
                 self.dataset_changed(true);
                 if self.learn_flow.is_some() {
-                    let settings = crate::wiring::train_settings_json();
-                    if let Err(e) = self.start_training(&settings) {
+                    let started = crate::wiring::train_settings_json().and_then(|s| self.start_training(&s));
+                    if let Err(e) = started {
                         self.learn_flow_finished(false, &e);
                     }
                 }
@@ -48,7 +48,13 @@ impl App {
 
     /// The data set changed (recorded or imported): show it and keep it for the next visit.
     pub fn dataset_changed(&mut self, store: bool) {
-        let Some(d) = self.lab.dataset() else { return };
+        let Some(d) = self.lab.dataset() else {
+            // None any more: the system changed (a data set belongs to its system).
+            set_text(&self.el.txt_dataset, "No data yet.");
+            set_data("dataset", "");
+            self.dataset_len_shown = None;
+            return;
+        };
         let n = d.len();
         let span = d.samples.last().map_or(0.0, |s| s.t) - d.samples.first().map_or(0.0, |s| s.t);
         let system = d.comments.iter().find_map(|c| c.strip_prefix("system=")).unwrap_or("?").to_string();

@@ -94,6 +94,9 @@ pub struct App {
     notice_until_ms: f64,
     setup_shown: Option<Setup>,
     dataset_len_shown: Option<usize>,
+    /// The system whose stored data set the page should restore (after a switch of system; the
+    /// animation loop, which holds the shared handle, starts the load).
+    pub restore_dataset: Option<System>,
     storage_warned: bool,
     fault_shown: bool,
 }
@@ -137,6 +140,7 @@ impl App {
             notice_until_ms: 0.0,
             setup_shown: None,
             dataset_len_shown: None,
+            restore_dataset: None,
             storage_warned: false,
             fault_shown: false,
         })

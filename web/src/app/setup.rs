@@ -15,6 +15,11 @@ impl App {
         let system_changed = self.setup_shown.as_ref().is_none_or(|s| s.system != setup.system);
         self.geometry = geometry;
         if system_changed {
+            if self.setup_shown.is_some() {
+                // After a switch (not at start, where the page restores it itself): the new system's
+                // stored data set, if the lab has none of it.
+                self.restore_dataset = Some(setup.system);
+            }
             self.reset_view();
             if let Ok(v) = dom::by_id::<Element>("slot-view") {
                 let _ =

@@ -205,6 +205,33 @@ fn a_port_that_fails_ends_the_run_as_disconnected() {
     assert_eq!(code, "disconnected");
 }
 
+/// A rejected read (Web Serial's buffer overrun, framing, parity or break errors end the read
+/// stream, not the port) was handled as a lost port: nothing was written, and the bridge held the last
+/// command until its watchdog tripped. The safe command and Stop now go out first.
+#[test]
+fn regression_a_failed_read_sends_the_safe_frames_before_ending_the_run() {
+    let mut b = Bench::new();
+    for _ in 0..100 {
+        b.tick(true);
+    }
+    assert!(b.runner.last_output().amp_enable, "running, the amplifier on");
+    let n_before = b.written().len();
+    let m = b.lp.on_read_failed(b.now);
+    b.msgs.extend(m);
+    let frames = b.written();
+    assert!(
+        matches!(&frames[n_before..], [Frame::Command(c), Frame::Stop] if !c.amp_enable() && c.motor == 0),
+        "the safe command and Stop: {:?}",
+        &frames[n_before..]
+    );
+    b.pass_to_bridge();
+    b.tick(false); // the bridge applies a command at its next tick
+    assert!(!b.runner.last_output().amp_enable, "the bridge switched the amplifier off");
+    let (code, reason, _) = b.stopped().expect("stopped");
+    assert!(reason.contains("read failed"), "{code}: {reason}");
+    assert!(b.lp.is_done() && *b.wire.closed.borrow());
+}
+
 #[test]
 fn the_plan_refuses_what_it_cannot_run() {
     let mut r = start_request();
