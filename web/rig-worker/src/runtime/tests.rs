@@ -138,6 +138,19 @@ impl Bench {
     fn written(&self) -> Vec<Frame> {
         Decoder::new().feed(&self.wire.bytes.borrow()).flatten().collect()
     }
+
+    /// `event` (a stop of some kind, now) writes the safe command and Stop in the same call.
+    fn assert_safe_frames_from(&mut self, event: impl FnOnce(&mut RigLoop<Wire>, u64) -> Vec<RigResponse>) {
+        let n_before = self.written().len();
+        let m = event(&mut self.lp, self.now);
+        self.msgs.extend(m);
+        let frames = self.written();
+        assert!(
+            matches!(&frames[n_before..], [Frame::Command(c), Frame::Stop] if !c.amp_enable() && c.motor == 0),
+            "the safe command and Stop in the same call: {:?}",
+            &frames[n_before..]
+        );
+    }
 }
 
 #[test]
@@ -158,15 +171,7 @@ fn connects_answers_reports_and_stops_from_the_page_with_the_safe_frames() {
         .msgs
         .iter()
         .any(|m| matches!(m, RigResponse::States { rows } if rows.len() % 6 == 0 && !rows.is_empty())));
-    let n_before = b.written().len();
-    let m = b.lp.stop("button", b.now);
-    b.msgs.extend(m);
-    let frames = b.written();
-    assert!(
-        matches!(&frames[n_before..], [Frame::Command(c), Frame::Stop] if !c.amp_enable() && c.motor == 0),
-        "the safe command and Stop in the same call: {:?}",
-        &frames[n_before..]
-    );
+    b.assert_safe_frames_from(|lp, now| lp.stop("button", now));
     b.pass_to_bridge();
     for _ in 0..5 {
         b.tick(true);
@@ -215,15 +220,7 @@ fn regression_a_failed_read_sends_the_safe_frames_before_ending_the_run() {
         b.tick(true);
     }
     assert!(b.runner.last_output().amp_enable, "running, the amplifier on");
-    let n_before = b.written().len();
-    let m = b.lp.on_read_failed(b.now);
-    b.msgs.extend(m);
-    let frames = b.written();
-    assert!(
-        matches!(&frames[n_before..], [Frame::Command(c), Frame::Stop] if !c.amp_enable() && c.motor == 0),
-        "the safe command and Stop: {:?}",
-        &frames[n_before..]
-    );
+    b.assert_safe_frames_from(RigLoop::on_read_failed);
     b.pass_to_bridge();
     b.tick(false); // the bridge applies a command at its next tick
     assert!(!b.runner.last_output().amp_enable, "the bridge switched the amplifier off");
