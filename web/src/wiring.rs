@@ -405,6 +405,11 @@ fn wire_learning(app: &Shared) -> Result<(), String> {
     let a = Rc::clone(app);
     listen_id("btn-record", "click", move |_e: web_sys::Event| {
         let mut app = a.borrow_mut();
+        if app.learn_flow.is_some() {
+            // Its data set would replace the one Learn records or trains on.
+            app.notify("Learn is running: record once it has finished");
+            return;
+        }
         let secs: f64 = input_value("inp-record-s").parse().unwrap_or(120.0);
         match app.lab.start_recording(secs) {
             Ok(()) => set_data("recording", "0"),

@@ -222,6 +222,16 @@ impl ControlGains {
                 return err(name, format!("must be a finite number ≥ 0, got {v}"));
             }
         }
+        // The feedback compensation looks a few control periods back and ahead: a second is far beyond
+        // any filter or delay it models, and larger values push the predicted state to infinity.
+        for (name, v) in [
+            ("feedback.velocity_lag_s", self.feedback.velocity_lag_s),
+            ("feedback.prediction_s", self.feedback.prediction_s),
+        ] {
+            if !(v.is_finite() && (0.0..=1.0).contains(&v)) {
+                return err(name, format!("must be in [0, 1] s, got {v}"));
+            }
+        }
         for (i, v) in self.balance.k.iter().enumerate() {
             if !v.is_finite() {
                 return err(&format!("balance.k[{i}]"), format!("must be finite, got {v}"));

@@ -131,6 +131,8 @@ pub struct Lab {
     trials: Option<crate::eval::batch::TrialBatch>,
     /// Why the run stopped on its own (a model turned non-finite), until the next reset.
     fault: Option<String>,
+    /// A message the lab raised on its own, until the shell takes it ([`Lab::take_notice`]).
+    notice: Option<String>,
 }
 
 impl Default for Lab {
@@ -179,6 +181,7 @@ impl Lab {
             recorder: None,
             trials: None,
             fault: None,
+            notice: None,
         };
         if lab.model_exists(lab.setup.model).is_err() {
             lab.setup.model = ModelKind::Analytic;

@@ -77,8 +77,13 @@ impl Lab {
     /// so is a DeLaN file whose recorded quality-gate verdict is not ready
     /// ([`recorded_gate`](crate::any_model::recorded_gate)): the lab never swaps in a rejected model.
     pub fn install_model_file(&mut self, text: &str) -> Result<ModelKind, LabError> {
-        let model = crate::any_model::load_model_file(text, self.setup.system)
-            .map_err(|e| LabError::BadInput(e.to_string()))?;
+        self.install_model_file_for(self.setup.system, text)
+    }
+
+    /// [`install_model_file`](Self::install_model_file) into `system`'s slots, whichever system the lab
+    /// shows (a training that finished after the user switched system keeps its model for that system).
+    pub fn install_model_file_for(&mut self, system: System, text: &str) -> Result<ModelKind, LabError> {
+        let model = crate::any_model::load_model_file(text, system).map_err(|e| LabError::BadInput(e.to_string()))?;
         if let Some(why) = crate::any_model::gate_refusal(
             text,
             "not installed (`lab-native swingup --allow-rejected-model` runs it anyway)",
@@ -86,7 +91,7 @@ impl Lab {
             return Err(LabError::BadInput(why));
         }
         let kind = model.kind();
-        self.store(kind, Stored { model, file: text.to_string() }).map_err(|_| {
+        self.store(system, kind, Stored { model, file: text.to_string() }).map_err(|_| {
             LabError::BadInput(
                 "kind: analytic model files are for lab-native; the lab's analytic model is the manufacturer's".into(),
             )
@@ -94,9 +99,9 @@ impl Lab {
         Ok(kind)
     }
 
-    /// Put `stored` in the `slot` of the current system; the analytic model's slot does not exist.
-    fn store(&mut self, slot: ModelKind, stored: Stored) -> Result<(), LabError> {
-        let learned = &mut self.learned[system_index(self.setup.system)];
+    /// Put `stored` in the `slot` of `system`; the analytic model's slot does not exist.
+    fn store(&mut self, system: System, slot: ModelKind, stored: Stored) -> Result<(), LabError> {
+        let learned = &mut self.learned[system_index(system)];
         match slot {
             ModelKind::Sysid => learned.sysid = Some(stored),
             ModelKind::Delan => learned.delan = Some(stored),
@@ -111,7 +116,7 @@ impl Lab {
     /// Everything else installs files through [`install_model_file`](Self::install_model_file).
     #[doc(hidden)]
     pub fn install_unprobed_model(&mut self, slot: ModelKind, model: AnyModel) -> Result<(), LabError> {
-        self.store(slot, Stored { model, file: String::new() })
+        self.store(self.setup.system, slot, Stored { model, file: String::new() })
     }
 
     /// The file a learned or imported model came from (for export), if it exists.

@@ -195,14 +195,24 @@ impl Lab {
     /// not exist yet falls back to the analytic model (the returned notice says so).
     pub fn apply_setup(&mut self, setup: Setup) -> Result<Option<String>, LabError> {
         setup.validate()?;
-        let learned = core::mem::take(&mut self.learned);
-        // The data set belongs to its system: another system's motor and energy target would train a
-        // wrong model from it (the page keeps one stored data set per system).
-        let dataset = self.dataset.take().filter(|_| setup.system == self.setup.system);
-        let (running, speed) = (self.running, self.speed);
+        let same_system = setup.system == self.setup.system;
+        // A recording runs on its own copy of the plant: it goes on through a change of settings, but
+        // not into another system (the page's Learn would wait for it forever).
+        if self.recorder.is_some() && !same_system {
+            return Err(LabError::BadInput(
+                "the system cannot change while a recording runs: wait for it to finish".into(),
+            ));
+        }
+        // Built first, so that a setup it refuses leaves this lab as it was.
         let mut next = Self::with_setup(setup.clone())?;
-        next.learned = learned;
-        next.dataset = dataset;
+        next.learned = core::mem::take(&mut self.learned);
+        // The data set belongs to its system: another system's motor and energy target would train a
+        // wrong model from it (the page keeps one stored data set per system). The same for a batch
+        // of trials.
+        next.dataset = self.dataset.take().filter(|_| same_system);
+        next.recorder = self.recorder.take();
+        next.trials = self.trials.take().filter(|_| same_system);
+        let (running, speed) = (self.running, self.speed);
         next.running = running;
         next.speed = speed;
         let mut notice = None;

@@ -5,9 +5,10 @@
 use super::*;
 
 impl Lab {
-    /// Play or pause.
+    /// Play or pause. After a fault ([`fault`](Self::fault)) only a [`reset`](Self::reset) runs again:
+    /// playing on would feed the plant the same non-finite commands at 0 V, silently.
     pub fn set_running(&mut self, running: bool) {
-        self.running = running;
+        self.running = running && self.fault.is_none();
         self.backlog_s = 0.0;
     }
 
@@ -79,6 +80,18 @@ impl Lab {
     pub fn step(&mut self) {
         let learned = &self.learned[system_index(self.setup.system)];
         let model = model_of(self.setup.model, &self.nominal, learned).unwrap_or(&self.nominal);
+        if !self.plant.state().is_finite() {
+            // The plant itself left the finite numbers (an extreme plant parameter): said as such, not
+            // blamed on the model that then sees the state.
+            if self.fault.is_none() {
+                self.fault = Some(
+                    "the simulated plant's state is no longer finite (an extreme plant parameter?): stopped (reset to run again)"
+                        .into(),
+                );
+            }
+            self.running = false;
+            return;
+        }
         let cmd = self.controller.command(model, &self.plant.feedback_state());
         if cmd.safety == SafetyAction::NonFinite && self.fault.is_none() {
             // The model in use gave no finite command (its terms overflowed at this state): stop the
@@ -102,14 +115,26 @@ impl Lab {
             pendulum_energy_j: cmd.control.pendulum_energy_j,
             target_energy_j: cmd.control.target_energy_j,
         };
+        let mut ghost_failed = None;
         let ghost_alpha = if let Some(g) = &mut self.ghost {
             let gm = model_of(g.kind, &self.nominal, learned).unwrap_or(&self.nominal);
             let gc = g.controller.command(gm, &g.plant.feedback_state());
+            if gc.safety == SafetyAction::NonFinite {
+                ghost_failed = Some(g.kind);
+            }
             let gs = g.plant.step(gc.voltage_v);
             Some([math::wrap_angle(gs.state.q[1]), gs.state.dq[1]])
         } else {
             None
         };
+        if let Some(kind) = ghost_failed {
+            // The ghost's model gave no finite command: the ghost goes, said once (the main run is
+            // not the ghost's business).
+            self.ghost = None;
+            self.setup.ghost = None;
+            self.notice =
+                Some(format!("the ghost's {} gave a non-finite command: the ghost was removed", kind.display_name()));
+        }
         if self.history.due() {
             record(&mut self.history, model, &sample, &self.setup.gains, cmd.mode_code(), ghost_alpha);
         }
@@ -147,7 +172,13 @@ impl Lab {
         };
     }
 
-    /// Why the run stopped on its own, if it did (cleared by [`reset`](Self::reset)).
+    /// A message for the user the lab raised on its own since the last call (e.g. a ghost it removed).
+    pub fn take_notice(&mut self) -> Option<String> {
+        self.notice.take()
+    }
+
+    /// Why the run stopped on its own (a model or the plant turned non-finite), if it did (cleared by
+    /// [`reset`](Self::reset)).
     pub fn fault(&self) -> Option<&str> {
         self.fault.as_deref()
     }

@@ -214,6 +214,11 @@ impl MotorModel {
     /// [`force`](Self::force), not clamped; a controller clamps afterwards).
     #[inline]
     pub fn voltage_for_force(&self, force: f64, active_velocity: f64) -> f64 {
+        // A motor with no torque constant (a plant parameter a user may set to 0) produces no force
+        // whatever the voltage: 0 V, not an infinite command.
+        if self.force_per_volt == 0.0 {
+            return 0.0;
+        }
         (force + self.back_emf_damping * active_velocity) / self.force_per_volt
     }
 

@@ -154,6 +154,41 @@ lab_testkit::lab_test! {
         assert!(lab.install_model_file("{\"kind\": \"delan\", \"format\": 3}").is_err());
     }
 
+    /// A settings change during a recording (a preset, a link, any slider) rebuilt the lab without
+    /// its recorder: the page's Learn then waited for a recording that no longer ran, for good. A
+    /// change of settings now keeps it; a change of system is refused until it is done.
+    fn regression_a_recording_survives_a_settings_change_and_holds_off_a_system_switch() {
+        let mut lab = Lab::with_setup(Setup::for_system(System::Furuta)).unwrap();
+        lab.start_recording(2.0).unwrap();
+        lab.run_recording(100);
+        let mut s = lab.setup().clone();
+        s.seed += 1;
+        lab.apply_setup(s).unwrap();
+        assert!(lab.recording_progress().is_some(), "the recording goes on");
+        let e = lab.set_system(System::Cartpole).unwrap_err();
+        assert!(e.to_string().contains("recording"), "{e}");
+        assert_eq!(lab.setup().system, System::Furuta, "refused, nothing changed");
+        while lab.run_recording(2_000).is_some_and(|p| !p.done) {}
+        assert_eq!(lab.dataset().map(|d| d.len()), Some(1_000));
+        lab.set_system(System::Cartpole).unwrap();
+    }
+
+    /// A training that finished after the user switched system was refused ("the model is of
+    /// `furuta` but the lab runs `cartpole`") and lost; it now goes into its own system's slots.
+    fn regression_a_model_finished_after_a_switch_is_kept_for_its_system() {
+        let data = delan_data();
+        let mut cfg = learn::delan_config(System::Furuta);
+        cfg.steps = 5;
+        cfg.architecture.hidden = vec![8, 8];
+        let json = Trainer::<f64, 2>::new(&cfg, &data, None).unwrap().model_file(TrainingInfo::default()).to_json();
+        let mut lab = Lab::with_setup(Setup::for_system(System::Cartpole)).unwrap();
+        assert!(lab.install_model_file(&json).is_err(), "not the Cartpole's");
+        assert_eq!(lab.install_model_file_for(System::Furuta, &json).unwrap(), ModelKind::Delan);
+        assert!(lab.set_model(ModelKind::Delan).is_err(), "the Cartpole still has none");
+        lab.set_system(System::Furuta).unwrap();
+        lab.set_model(ModelKind::Delan).unwrap();
+    }
+
     fn table1_trials_run_in_chunks() {
         let mut lab = Lab::with_setup(Setup::for_system(System::Furuta)).unwrap();
         lab.start_trials(3, 0).unwrap();
@@ -195,4 +230,12 @@ lab_testkit::lab_test! {
         assert!(lab.dataset().is_none(), "the Furuta's data are not the Cartpole's");
         assert_eq!(lab.import_dataset(&csv("cartpole")).unwrap(), 20);
     }
+}
+
+/// A short Furuta recording for the tests that need a data set.
+fn delan_data() -> lab_core::dataset::Dataset<2> {
+    let mut lab = Lab::with_setup(Setup::for_system(System::Furuta)).unwrap();
+    lab.start_recording(2.0).unwrap();
+    while lab.run_recording(2_000).is_some_and(|p| !p.done) {}
+    lab.dataset().unwrap().clone()
 }

@@ -26,3 +26,62 @@ fn regression_a_model_turning_non_finite_mid_run_stops_the_run_visibly() {
     assert!(!lab.snapshot().faulted && lab.fault().is_none(), "a reset clears it");
     assert!(lab.snapshot().running, "and runs again");
 }
+
+/// After a fault, Play ran on at 0 V with the same non-finite commands and no further word; only a
+/// reset runs again now.
+#[test]
+fn regression_play_after_a_fault_does_not_run_until_a_reset() {
+    let mut lab = Lab::new();
+    let mut bad = AnalyticModel::default_for(System::Furuta);
+    if let AnalyticModel::Furuta(m) = &mut bad {
+        m.params.pendulum_mass_kg = f64::NAN;
+    }
+    lab.install_unprobed_model(ModelKind::Sysid, AnyModel::Analytic(bad)).unwrap();
+    lab.set_model(ModelKind::Sysid).unwrap();
+    lab.advance(0.05);
+    assert!(lab.snapshot().faulted);
+    lab.set_running(true);
+    assert!(!lab.is_running() && lab.advance(0.05) == 0, "Play does not run a faulted lab");
+    lab.reset().unwrap();
+    assert!(lab.is_running());
+}
+
+/// A ghost whose model gave no finite command ran on at 0 V without a word; it is removed, said once,
+/// and the main run goes on.
+#[test]
+fn regression_a_failing_ghost_is_removed_with_a_notice() {
+    let mut lab = Lab::new();
+    let mut bad = AnalyticModel::default_for(System::Furuta);
+    if let AnalyticModel::Furuta(m) = &mut bad {
+        m.params.pendulum_mass_kg = f64::NAN;
+    }
+    lab.install_unprobed_model(ModelKind::Sysid, AnyModel::Analytic(bad)).unwrap();
+    lab.set_ghost(Some(ModelKind::Sysid)).unwrap();
+    lab.advance(0.05);
+    assert!(lab.setup().ghost.is_none(), "the ghost went");
+    let notice = lab.take_notice().expect("said");
+    assert!(notice.contains("ghost") && notice.contains("non-finite"), "{notice}");
+    assert!(lab.take_notice().is_none(), "once");
+    assert!(lab.snapshot().running && !lab.snapshot().faulted, "the main run goes on");
+}
+
+/// A motor with a zero torque constant (a plant parameter within its range) made the controllers'
+/// voltage `force / 0`: the run faulted at once, blaming the model. It now runs at 0 V.
+#[test]
+fn regression_a_motor_without_torque_constant_gets_zero_volts_not_a_fault() {
+    let motor = AnalyticModel::default_for(System::Furuta).motor();
+    let dead = lab_core::systems::MotorModel { force_per_volt: 0.0, ..motor };
+    assert_eq!(dead.voltage_for_force(0.3, 2.0), 0.0);
+}
+
+/// `gains.feedback.prediction_s` was not range-checked: `1e300` in a link sent the predicted state to
+/// infinity and faulted every run.
+#[test]
+fn regression_the_feedback_compensation_times_are_range_checked() {
+    let mut g = lab_core::control::ControlGains::for_system(System::Furuta);
+    g.feedback.prediction_s = 1e300;
+    assert_eq!(g.validate().unwrap_err().field, "feedback.prediction_s");
+    let mut g = lab_core::control::ControlGains::for_system(System::Furuta);
+    g.feedback.velocity_lag_s = 5.0;
+    assert_eq!(g.validate().unwrap_err().field, "feedback.velocity_lag_s");
+}

@@ -26,17 +26,20 @@ impl App {
             let _ = self.el.prog_record.set_attribute("value", &format!("{:.4}", p.fraction));
             set_text(&self.el.txt_dataset, &format!("recording… {:.0} / {:.0} s simulated", p.t_s, p.duration_s));
             set_data("recording", &format!("{:.3}", p.fraction));
-            if let Some(flow) = self.learn_flow.as_mut() {
+            // The flow's own recording (a Record click is refused while the flow runs).
+            let mut flow_trains = false;
+            if let Some(flow) = self.learn_flow.as_mut().filter(|f| !f.training) {
                 let _ = self.el.prog_learn.set_attribute("value", &format!("{:.4}", 0.1 * p.fraction));
                 set_text(&self.el.txt_learn, &format!("recording… {:.0} / {:.0} s simulated", p.t_s, p.duration_s));
                 if p.done {
                     flow.training = true;
+                    flow_trains = true;
                 }
             }
             if p.done {
                 set_data("recording", "done");
                 self.dataset_changed(true);
-                if self.learn_flow.is_some() {
+                if flow_trains {
                     let started = crate::wiring::train_settings_json().and_then(|s| self.start_training(&s));
                     if let Err(e) = started {
                         self.learn_flow_finished(false, &e);
@@ -66,6 +69,11 @@ impl App {
             let key = format!("dataset/{}", self.lab.setup().system.id());
             wasm_bindgen_futures::spawn_local(async move {
                 if let Err(e) = crate::storage::save_big(&key, &csv).await {
+                    // Said on the page, beside the data set, not only in the console.
+                    if let Ok(el) = crate::dom::by_id::<web_sys::Element>("txt-dataset") {
+                        let shown = el.text_content().unwrap_or_default();
+                        set_text(&el, &format!("{shown} — not kept for the next visit: {e}"));
+                    }
                     web_sys::console::warn_1(&format!("the data set will not survive a reload: {e}").into());
                 }
             });

@@ -74,6 +74,8 @@ pub struct App {
     pub training: Training,
     /// The SysID worker, while it fits.
     pub sysid_worker: Option<WorkerClient>,
+    /// The system the running SysID fit is of (the user may switch before it ends).
+    pub sysid_system: System,
     /// The Table I worker, while it runs.
     pub trials_worker: Option<WorkerClient>,
     /// Last Table I progress.
@@ -128,6 +130,7 @@ impl App {
             pointer: Pointer::Idle,
             training: Training::default(),
             sysid_worker: None,
+            sysid_system: System::Furuta,
             trials_worker: None,
             trials: None,
             capture_png: false,

@@ -35,6 +35,11 @@ impl App {
         } else if !s.faulted {
             self.fault_shown = false;
         }
+        if let Some(msg) = self.lab.take_notice() {
+            // The lab acted on its own (it removed a failing ghost): say so, and show the setup it has.
+            self.notify(&msg);
+            self.setup_changed();
+        }
         set_data("model", s.model.id());
         set_data("running", if s.running { "1" } else { "0" });
         set_data("frameMs", &format!("{:.2}", self.frame_ms));

@@ -18,6 +18,7 @@ impl App {
             Some(worker_protocol::rows_from_dataset(&data)),
         )?;
         self.sysid_worker = Some(worker);
+        self.sysid_system = self.lab.setup().system;
         set_text(&self.el.txt_sysid, "fitting…");
         Ok(())
     }
@@ -29,13 +30,24 @@ impl App {
             match r {
                 Response::Sysid { json, summary } => {
                     self.sysid_worker = None;
-                    match self.lab.install_model_file(&json) {
+                    // Into the slots of the system it was fitted for, which the user may have left.
+                    let system = self.sysid_system;
+                    match self.lab.install_model_file_for(system, &json) {
                         Ok(_) => {
-                            set_text(&self.el.txt_sysid, &format!("fitted: {summary}"));
-                            let key = format!("model/{}/sysid", self.lab.setup().system.id());
-                            self.store(&key, &json);
-                            set_data("sysid", "fitted");
-                            self.refresh_model_options();
+                            self.store(&format!("model/{}/sysid", system.id()), &json);
+                            if system == self.lab.setup().system {
+                                set_text(&self.el.txt_sysid, &format!("fitted: {summary}"));
+                                set_data("sysid", "fitted");
+                                self.refresh_model_options();
+                            } else {
+                                set_text(
+                                    &self.el.txt_sysid,
+                                    &format!(
+                                        "fitted for the {} (switch back to use it): {summary}",
+                                        system.display_name()
+                                    ),
+                                );
+                            }
                         }
                         Err(e) => set_text(&self.el.txt_sysid, &format!("the fit could not be used: {e}")),
                     }

@@ -29,6 +29,14 @@ pub struct Training {
 impl App {
     /// Start training a DeLaN on the current data set in a worker.
     pub fn start_training(&mut self, settings_json: &str) -> Result<(), String> {
+        // One run at a time: a second would terminate the first's workers unasked, and its final model
+        // would finish the one-click flow as if it were the flow's.
+        if self.training.worker.is_some() {
+            return Err("a training run is going: stop it first".into());
+        }
+        if self.learn_flow.is_some_and(|f| !f.training) {
+            return Err("Learn is recording: its training starts when the recording is done".into());
+        }
         let data = self.lab.training_dataset().ok_or("record or import a data set first")?;
         let system = self.lab.setup().system;
         let rows = worker_protocol::rows_from_dataset(&data);
@@ -99,6 +107,11 @@ impl App {
         }
         for r in responses {
             self.on_training(r);
+            if self.training.worker.is_none() {
+                // The run ended (its model, or an error): what came after it in the same batch — a
+                // worker's "no training is running" to a late pause or learning rate — is not news.
+                break;
+            }
         }
     }
 
@@ -155,8 +168,9 @@ impl App {
             }
             Response::Model { json, done, step, wall_s, gate } => {
                 let system = self.training.system.unwrap_or(self.lab.setup().system);
-                if system != self.lab.setup().system {
-                    self.notify("training finished for the other system; switch back to use it");
+                let here = system == self.lab.setup().system;
+                if !here {
+                    self.notify(&format!("training finished for the {}; switch back to use it", system.display_name()));
                 }
                 if let Some(g) = gate.as_ref().filter(|g| !g.is_ready()) {
                     // The quality gate rejected the final model: never swap it in.
@@ -176,11 +190,14 @@ impl App {
                     self.learn_flow_finished(false, &g.message);
                     return;
                 }
-                match self.lab.install_model_file(&json) {
+                // Into the slots of the system it was trained for, which the user may have left.
+                match self.lab.install_model_file_for(system, &json) {
                     Ok(_) => {
                         self.store(&format!("model/{}/delan", system.id()), &json);
-                        set_data("delan", if done { "trained" } else { "snapshot" });
-                        self.refresh_model_options();
+                        if here {
+                            set_data("delan", if done { "trained" } else { "snapshot" });
+                            self.refresh_model_options();
+                        }
                         if done {
                             self.training.worker = None;
                             self.training.helper = None;
@@ -202,7 +219,15 @@ impl App {
                             set_data("trainGate", if gate.is_some() { "ready" } else { "" });
                             set_data("trainDone", &format!("{wall_s:.2}"));
                             let why = gate.as_ref().map_or(String::new(), |g| g.message.clone());
-                            self.learn_flow_finished(true, &why);
+                            if here {
+                                self.learn_flow_finished(true, &why);
+                            } else {
+                                let kept = format!(
+                                    "trained for the {} and kept for it (switch back to use it); {why}",
+                                    system.display_name()
+                                );
+                                self.learn_flow_finished(false, &kept);
+                            }
                         }
                     }
                     Err(e) => {
