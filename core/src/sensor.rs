@@ -194,7 +194,16 @@ impl SensorConfig {
     /// Range check; the error names the field.
     pub fn validate(&self) -> Result<(), crate::systems::ParamError> {
         for (i, r) in self.encoder_resolution.iter().enumerate() {
-            crate::systems::check_positive(&alloc::format!("encoder_resolution[{i}]"), *r, true)?;
+            let field = alloc::format!("encoder_resolution[{i}]");
+            crate::systems::check_positive(&field, *r, true)?;
+            // 0 is "no quantisation"; a step below a nano-unit is none in practice and overflows
+            // `x / step` for the smallest ones.
+            if *r != 0.0 && *r < 1e-9 {
+                return Err(crate::systems::ParamError {
+                    field,
+                    message: alloc::format!("must be 0 (no quantisation) or ≥ 1e-9, found {r}"),
+                });
+            }
         }
         crate::systems::check_positive("velocity_cutoff_rad_s", self.velocity_cutoff_rad_s, false)?;
         crate::systems::check_positive("acceleration_cutoff_rad_s", self.acceleration_cutoff_rad_s, false)?;

@@ -539,10 +539,12 @@ impl RigEffects {
             }
         }
         non_negative("ripple_amplitude", self.ripple_amplitude)?;
-        if !(self.ripple_period.is_finite() && self.ripple_period > 0.0) {
+        // A period of a micro-radian or a micro-metre is far below any cogging or belt period (the
+        // phase `2π q / period` of a tinier one loses every digit, then overflows to NaN).
+        if !(self.ripple_period.is_finite() && self.ripple_period >= 1e-6) {
             return Err(ParamError {
                 field: "ripple_period".into(),
-                message: alloc::format!("must be finite and > 0, found {}", self.ripple_period),
+                message: alloc::format!("must be finite and ≥ 1e-6, found {}", self.ripple_period),
             });
         }
         non_negative("bristle_stiffness[0]", self.bristle_stiffness[0])?;

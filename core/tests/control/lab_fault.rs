@@ -85,3 +85,19 @@ fn regression_the_feedback_compensation_times_are_range_checked() {
     g.feedback.velocity_lag_s = 5.0;
     assert_eq!(g.validate().unwrap_err().field, "feedback.velocity_lag_s");
 }
+
+/// A ripple period of `1e-300` or an encoder step of `1e-320` (finite, so accepted) made the plant's
+/// state NaN or infinite at the first step; both are refused by name.
+#[test]
+fn regression_plant_effects_too_fine_to_simulate_are_refused_by_name() {
+    for (fragment, field) in [
+        ("system=furuta&plant.mode=rig&plant.rig.ripple_period=1e-300", "ripple_period"),
+        ("system=furuta&plant.mode=realistic&plant.sensor.encoder_resolution.1=1e-320", "encoder_resolution[1]"),
+    ] {
+        let e = lab_core::lab::Setup::from_fragment(fragment).unwrap_err();
+        assert!(e.to_string().contains(field), "{fragment}: {e}");
+    }
+    let ok =
+        lab_core::lab::Setup::from_fragment("system=furuta&plant.mode=realistic&plant.sensor.encoder_resolution.1=0");
+    assert!(ok.is_ok(), "0 is no quantisation: {ok:?}");
+}
