@@ -4,16 +4,21 @@ use lab_core::any_model::{AnyModel, ModelKind};
 use lab_core::lab::Lab;
 use lab_core::systems::{AnalyticModel, System};
 
-#[test]
-fn regression_a_model_turning_non_finite_mid_run_stops_the_run_visibly() {
+/// The lab with a SysID model that passed loading but whose terms are NaN at the states the run
+/// reaches (put in place without the loader's probe, which would refuse this one).
+fn lab_with_a_failing_sysid() -> Lab {
     let mut lab = Lab::new();
-    // A model that passed loading but whose terms are NaN at the states the run reaches (put in
-    // place without the loader's probe, which would refuse this one).
     let mut bad = AnalyticModel::default_for(System::Furuta);
     if let AnalyticModel::Furuta(m) = &mut bad {
         m.params.pendulum_mass_kg = f64::NAN;
     }
     lab.install_unprobed_model(ModelKind::Sysid, AnyModel::Analytic(bad)).unwrap();
+    lab
+}
+
+#[test]
+fn regression_a_model_turning_non_finite_mid_run_stops_the_run_visibly() {
+    let mut lab = lab_with_a_failing_sysid();
     lab.set_model(ModelKind::Sysid).unwrap();
     lab.advance(0.05);
     let s = lab.snapshot();
@@ -31,12 +36,7 @@ fn regression_a_model_turning_non_finite_mid_run_stops_the_run_visibly() {
 /// reset runs again now.
 #[test]
 fn regression_play_after_a_fault_does_not_run_until_a_reset() {
-    let mut lab = Lab::new();
-    let mut bad = AnalyticModel::default_for(System::Furuta);
-    if let AnalyticModel::Furuta(m) = &mut bad {
-        m.params.pendulum_mass_kg = f64::NAN;
-    }
-    lab.install_unprobed_model(ModelKind::Sysid, AnyModel::Analytic(bad)).unwrap();
+    let mut lab = lab_with_a_failing_sysid();
     lab.set_model(ModelKind::Sysid).unwrap();
     lab.advance(0.05);
     assert!(lab.snapshot().faulted);
@@ -50,12 +50,7 @@ fn regression_play_after_a_fault_does_not_run_until_a_reset() {
 /// and the main run goes on.
 #[test]
 fn regression_a_failing_ghost_is_removed_with_a_notice() {
-    let mut lab = Lab::new();
-    let mut bad = AnalyticModel::default_for(System::Furuta);
-    if let AnalyticModel::Furuta(m) = &mut bad {
-        m.params.pendulum_mass_kg = f64::NAN;
-    }
-    lab.install_unprobed_model(ModelKind::Sysid, AnyModel::Analytic(bad)).unwrap();
+    let mut lab = lab_with_a_failing_sysid();
     lab.set_ghost(Some(ModelKind::Sysid)).unwrap();
     lab.advance(0.05);
     assert!(lab.setup().ghost.is_none(), "the ghost went");
