@@ -200,6 +200,11 @@ impl<const N: usize> Dataset<N> {
         self.extras.iter().find(|c| c.name == name).map(|c| c.values.as_slice())
     }
 
+    /// The value of the first `# key=value` comment (trimmed), e.g. `comment("system")` → `"furuta"`.
+    pub fn comment(&self, key: &str) -> Option<&str> {
+        self.comments.iter().find_map(|c| c.strip_prefix(key)?.strip_prefix('=').map(str::trim))
+    }
+
     /// The whole data set as CSV text (comments first, then header and rows).
     pub fn to_csv(&self) -> String {
         let names: Vec<&str> = self.extras.iter().map(|c| c.name.as_str()).collect();

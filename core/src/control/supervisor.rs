@@ -216,7 +216,6 @@ impl ControlGains {
             ("capture.max_pendulum_speed_rad_s", self.capture.max_pendulum_speed_rad_s),
             ("capture.max_active_offset", self.capture.max_active_offset),
             ("capture.energy_tolerance", self.capture.energy_tolerance),
-            ("feedback.velocity_lag_s", self.feedback.velocity_lag_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return err(name, format!("must be a finite number ≥ 0, got {v}"));

@@ -32,6 +32,10 @@ use crate::systems::System;
 use alloc::vec::Vec;
 use serde::{Deserialize, Serialize};
 
+/// Most trials one run takes: far above the paper's 30, low enough that a typo does not allocate
+/// gigabytes of results (`lab-native --trials`, Table I's `trials`).
+pub const MAX_TRIALS: u32 = 100_000;
+
 /// Base of the random sub-streams of the trials (`Rng::stream(seed, TRIAL_STREAM + i)`).
 pub const TRIAL_STREAM: u64 = 0x7472_6961_6c00; // ASCII "trial\0"
 

@@ -71,5 +71,5 @@ impl Lab {
 
 /// The system a data set says it is of (its `# system=furuta|cartpole` comment), if it says.
 pub(super) fn dataset_system(data: &Dataset<2>) -> Option<System> {
-    data.comments.iter().find_map(|c| c.strip_prefix("system=").and_then(|s| System::from_id(s.trim())))
+    data.comment("system").and_then(System::from_id)
 }

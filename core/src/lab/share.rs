@@ -147,9 +147,9 @@ fn set_path(root: &mut Value, key: &str, text: &str) -> Result<(), ShareError> {
             }
             // A whole-number setting (a seed, a count) takes a whole number of its sign, said with its
             // key (the deserialisation below would refuse it too, without the key).
-            let whole = |t: &str| t.parse::<u64>().is_ok() || t.parse::<i64>().is_ok();
-            if (n.is_u64() && text.trim().parse::<u64>().is_err()) || (n.is_i64() && !whole(text.trim())) {
-                let want = if n.is_u64() { "a whole number ≥ 0" } else { "a whole number" };
+            let (t, want) = (text.trim(), if n.is_u64() { "a whole number ≥ 0" } else { "a whole number" });
+            let whole = if n.is_u64() { t.parse::<u64>().is_ok() } else { !n.is_i64() || t.parse::<i64>().is_ok() };
+            if !whole {
                 return Err(err(Some(key), format!("expected {want}, found `{text}`")));
             }
             // Integers keep every digit (a seed up to 2⁶⁴ − 1 round-trips); the rest are f64.

@@ -67,6 +67,14 @@ fn regression_a_motor_without_torque_constant_gets_zero_volts_not_a_fault() {
     let motor = AnalyticModel::default_for(System::Furuta).motor();
     let dead = lab_core::systems::MotorModel { force_per_volt: 0.0, ..motor };
     assert_eq!(dead.voltage_for_force(0.3, 2.0), 0.0);
+    // The page's way there: a link setting the plant's (and so the analytic model's) constant to 0.
+    let setup =
+        lab_core::lab::Setup::from_fragment("system=furuta&plant.model.params.motor_torque_constant=0").unwrap();
+    let mut lab = Lab::with_setup(setup).unwrap();
+    lab.advance(0.2);
+    let s = lab.snapshot();
+    assert!(!s.faulted && s.running, "{:?}", lab.fault());
+    assert_eq!(s.voltage_v, 0.0);
 }
 
 /// `gains.feedback.prediction_s` was not range-checked: `1e300` in a link sent the predicted state to

@@ -54,8 +54,8 @@ pub fn load_config(system: System, mode: PlantMode, params: Option<&Path>) -> Cl
     Ok(config)
 }
 
-/// Most swing-up trials one run takes (`--trials`; `lab_core::eval::table1` has the same limit).
-pub const MAX_TRIALS: u32 = 100_000;
+/// Most swing-up trials one run takes (`--trials`; Table I's limit too).
+pub use lab_core::eval::trials::MAX_TRIALS;
 
 /// Most seeds one run takes (`--seeds`): each is a recording, a training and its trials (seconds to
 /// minutes), so more is a typo — and a range is collected before the first seed runs.

@@ -26,7 +26,7 @@ pub fn read_dataset(path: &Path) -> CliResult<Dataset<2>> {
 
 /// The system named by a `# system=…` comment of a data set, if any.
 pub fn system_of(data: &Dataset<2>) -> Option<System> {
-    data.comments.iter().find_map(|c| c.strip_prefix("system=").and_then(|s| System::from_id(s.trim())))
+    data.comment("system").and_then(System::from_id)
 }
 
 /// Read a training configuration (JSON; every field optional, unknown fields rejected). Also

@@ -77,8 +77,8 @@ fn parse_weights(s: &str) -> Result<[f64; 2], String> {
 /// The plant that produced the data, from its `# config=` comment (what `simulate` writes), if any.
 fn plant_of(path: &Path, data: &Dataset<2>, system: System) -> CliResult<Option<AnalyticModel>> {
     let bad = |message: String| CliError::BadFile { path: path.to_path_buf(), message };
-    if let Some(s) = data.comments.iter().find_map(|c| c.strip_prefix("system=")) {
-        if System::from_id(s.trim()) != Some(system) {
+    if let Some(s) = data.comment("system") {
+        if System::from_id(s) != Some(system) {
             return Err(bad(format!(
                 "comment `system={}`: the data are from another system than --system {}",
                 s.trim(),
@@ -86,7 +86,7 @@ fn plant_of(path: &Path, data: &Dataset<2>, system: System) -> CliResult<Option<
             )));
         }
     }
-    let Some(json) = data.comments.iter().find_map(|c| c.strip_prefix("config=")) else { return Ok(None) };
+    let Some(json) = data.comment("config") else { return Ok(None) };
     let config = PlantConfig::from_json_patch(&PlantConfig::new(system, PlantMode::Ideal), json)
         .map_err(|e| bad(format!("comment `config=`: {e}")))?;
     if config.system() != system {

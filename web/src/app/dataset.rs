@@ -60,7 +60,7 @@ impl App {
         };
         let n = d.len();
         let span = d.samples.last().map_or(0.0, |s| s.t) - d.samples.first().map_or(0.0, |s| s.t);
-        let system = d.comments.iter().find_map(|c| c.strip_prefix("system=")).unwrap_or("?").to_string();
+        let system = d.comment("system").unwrap_or("?").to_string();
         set_text(&self.el.txt_dataset, &format!("{n} samples, {span:.1} s of {system} data"));
         set_data("dataset", &n.to_string());
         self.dataset_len_shown = Some(n);

@@ -221,8 +221,8 @@ impl Table1Config {
     /// Check the numbers; the error names the field.
     pub fn validate(&self) -> Result<(), Table1Error> {
         let bad = |field: &str, message: String| Err(config_error(field, message));
-        if self.trials == 0 || self.trials > 100_000 {
-            return bad("trials", format!("must be 1…100000, got {}", self.trials));
+        if self.trials == 0 || self.trials > crate::eval::trials::MAX_TRIALS {
+            return bad("trials", format!("must be 1…{}, got {}", crate::eval::trials::MAX_TRIALS, self.trials));
         }
         if self.systems.is_empty() {
             return bad("systems", "needs at least one system".into());
